@@ -1,0 +1,94 @@
+"""Loading stage configurations from YAML with errors that name the file and line."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from lasermap_cli.errors import ConfigError
+
+__all__ = ["StageConfig", "load_config", "load_yaml_with_lines"]
+
+ConfigT = TypeVar("ConfigT", bound="StageConfig")
+
+
+class StageConfig(BaseModel):
+    """Base of every stage's parameters: unknown keys are errors, values are validated."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def _lines(node: yaml.Node, prefix: tuple[str, ...], out: dict[tuple[str, ...], int]) -> None:
+    if isinstance(node, yaml.MappingNode):
+        for key_node, value_node in node.value:
+            key = (*prefix, str(key_node.value))
+            out[key] = key_node.start_mark.line + 1
+            _lines(value_node, key, out)
+
+
+def load_yaml_with_lines(
+    path: str | os.PathLike[str],
+) -> tuple[dict[str, Any], dict[tuple[str, ...], int]]:
+    """Parse a YAML mapping and return it with the line number of every key path."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"configuration file not found: {path}")
+    text = path.read_text()
+    try:
+        data = yaml.safe_load(text) or {}
+        root = yaml.compose(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f":{mark.line + 1}" if mark is not None else ""
+        raise ConfigError(
+            f"{path}{where}: not valid YAML ({getattr(err, 'problem', err)})"
+        ) from err
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of parameters, found {type(data).__name__}")
+    lines: dict[tuple[str, ...], int] = {}
+    if root is not None:
+        _lines(root, (), lines)
+    return data, lines
+
+
+def validate(
+    model: type[ConfigT],
+    data: dict[str, Any],
+    *,
+    source: str,
+    lines: dict[tuple[str, ...], int] | None = None,
+    prefix: tuple[str, ...] = (),
+) -> ConfigT:
+    """Validate ``data`` against ``model``; the first problem becomes a one-line `ConfigError`."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as err:
+        first = err.errors()[0]
+        loc = tuple(str(p) for p in first["loc"])
+        key = ".".join((*prefix, *loc)) or "(root)"
+        line = (lines or {}).get((*prefix, *loc))
+        where = f"{source}:{line}" if line else source
+        if first["type"] == "extra_forbidden":
+            known = ", ".join(sorted(model.model_fields))
+            message = f"unknown parameter '{key}' (known: {known})"
+        else:
+            message = f"'{key}': {first['msg']}"
+        raise ConfigError(f"{where}: {message}") from err
+
+
+def load_config(
+    model: type[ConfigT], path: str | os.PathLike[str] | None = None, **overrides: Any
+) -> ConfigT:
+    """Defaults of ``model``, overridden by the keys a YAML file names, then by ``overrides``."""
+    data: dict[str, Any] = {}
+    lines: dict[tuple[str, ...], int] = {}
+    source = "defaults"
+    if path is not None:
+        data, lines = load_yaml_with_lines(path)
+        source = str(path)
+    data.update({k: v for k, v in overrides.items() if v is not None})
+    return validate(model, data, source=source, lines=lines)

@@ -1,0 +1,25 @@
+"""SE(3) helpers on float64 arrays and the time-indexed `Trajectory`."""
+
+from __future__ import annotations
+
+from lasermap_cli.geometry.se3 import (
+    compose,
+    from_rotation_translation,
+    invert,
+    rotation_to_rpy_deg,
+    rpy_deg_to_rotation,
+    to_rotation_translation,
+    transform_points,
+)
+from lasermap_cli.geometry.trajectory import Trajectory
+
+__all__ = [
+    "Trajectory",
+    "compose",
+    "from_rotation_translation",
+    "invert",
+    "rotation_to_rpy_deg",
+    "rpy_deg_to_rotation",
+    "to_rotation_translation",
+    "transform_points",
+]

@@ -1,0 +1,372 @@
+"""The stage graph behind ``lasermap run``: declarative pipelines, resumable stages, one report.
+
+A pipeline file (``pipelines/*.yaml``) names its stages in order and the parameters that
+override each stage's defaults::
+
+    description: profiler + self-rotating scanner
+    stages:
+      slam2d: {}
+      unwind: {max_range: 60.0}
+
+A stage is skipped when its recorded fingerprint (stage name, effective parameters, topics and the
+content of its inputs) matches and its outputs are still the files it wrote; ``force`` reruns.
+Every output is written atomically by the stage, and the fingerprint is recorded only after the
+stage completes, so an interrupted run resumes from the first incomplete stage.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import logging
+import os
+from collections.abc import Callable
+from contextlib import AbstractContextManager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from lasermap_cli.config.base import StageConfig, load_yaml_with_lines, validate
+from lasermap_cli.errors import ConfigError, LasermapError, StageError
+from lasermap_cli.io.atomic import atomic_write_text
+from lasermap_cli.progress import ProgressCallback, progress_bar
+from lasermap_cli.report import read_report, stage_clock, update_report
+
+__all__ = [
+    "DEFAULT_PIPELINE",
+    "PIPELINES_DIR",
+    "STAGES",
+    "Pipeline",
+    "StageContext",
+    "StageSpec",
+    "load_pipeline",
+    "run_pipeline",
+    "run_survey",
+]
+
+logger = logging.getLogger(__name__)
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+PIPELINES_DIR = REPO_ROOT / "pipelines"
+DEFAULT_PIPELINE = "backpack"
+
+ProgressFactory = Callable[[str, "int | None", str], AbstractContextManager[ProgressCallback]]
+
+
+@dataclass(frozen=True)
+class StageContext:
+    """What a stage gets: where the log is, where to write, its parameters and the CLI's choices."""
+
+    log: Path
+    out_dir: Path
+    config: StageConfig
+    rig: Path | None = None
+    profiler_topic: str | None = None
+    scanner_topic: str | None = None
+    progress: ProgressFactory = progress_bar
+
+    def path(self, name: str) -> Path:
+        return self.out_dir / name
+
+
+StageFunction = Callable[[StageContext], dict[str, Any]]
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    """A stage: its implementation (``module:function``), parameter model, inputs and outputs in OUT."""
+
+    name: str
+    function: str
+    config: str
+    inputs: tuple[str, ...] = ()
+    outputs: tuple[str, ...] = ()
+    optional_inputs: tuple[str, ...] = ()
+
+    def load_function(self) -> StageFunction:
+        module, _, attr = self.function.partition(":")
+        fn: StageFunction = getattr(importlib.import_module(module), attr)
+        return fn
+
+    def load_config_model(self) -> type[StageConfig]:
+        module, _, attr = self.config.partition(":")
+        model: type[StageConfig] = getattr(importlib.import_module(module), attr)
+        return model
+
+
+STAGES: dict[str, StageSpec] = {
+    spec.name: spec
+    for spec in [
+        StageSpec(
+            "slam2d",
+            "lasermap_cli.stages.slam2d:run",
+            "lasermap_cli.config.slam2d:Slam2dConfig",
+            outputs=("trajectory_2d.tum", "map_2d.pgm", "map_2d.yaml"),
+        ),
+        StageSpec(
+            "unwind",
+            "lasermap_cli.stages.unwind:run",
+            "lasermap_cli.config.unwind:UnwindConfig",
+            inputs=("trajectory_2d.tum",),
+            outputs=("cloud_unwound.laz",),
+        ),
+        StageSpec(
+            "calibrate",
+            "lasermap_cli.stages.calibrate:run",
+            "lasermap_cli.config.calibrate:CalibrateConfig",
+            inputs=("trajectory_2d.tum",),
+            outputs=("rig.yaml",),
+        ),
+        StageSpec(
+            "refine",
+            "lasermap_cli.stages.refine:run",
+            "lasermap_cli.config.refine:RefineConfig",
+            inputs=("trajectory_2d.tum",),
+            optional_inputs=("rig.yaml",),
+            outputs=("trajectory.tum", "cloud.laz"),
+        ),
+        StageSpec(
+            "export",
+            "lasermap_cli.stages.export:run",
+            "lasermap_cli.config.export:ExportConfig",
+            optional_inputs=("cloud.laz", "cloud_unwound.laz", "trajectory.tum", "trajectory_2d.tum"),
+            outputs=("occupancy.pgm", "occupancy.yaml"),
+        ),
+    ]
+}
+
+
+@dataclass(frozen=True)
+class Pipeline:
+    """An ordered list of stages with their validated parameters."""
+
+    name: str
+    source: str
+    description: str
+    stages: tuple[str, ...]
+    configs: dict[str, StageConfig] = field(default_factory=dict)
+
+    def effective_config(self) -> dict[str, Any]:
+        return {
+            "pipeline": self.name,
+            "source": self.source,
+            "description": self.description,
+            "stages": {name: self.configs[name].model_dump(mode="json") for name in self.stages},
+        }
+
+
+def resolve_pipeline_path(pipeline: str | os.PathLike[str] | None) -> Path:
+    """A pipeline file from a path or a name in ``pipelines/`` (default: backpack)."""
+    if pipeline is None:
+        pipeline = DEFAULT_PIPELINE
+    path = Path(pipeline)
+    if path.is_file():
+        return path
+    named = PIPELINES_DIR / f"{pipeline}.yaml"
+    if named.is_file():
+        return named
+    known = ", ".join(sorted(p.stem for p in PIPELINES_DIR.glob("*.yaml"))) or "none"
+    raise ConfigError(f"pipeline not found: {pipeline} (known pipelines: {known})")
+
+
+def load_pipeline(pipeline: str | os.PathLike[str] | None = None) -> Pipeline:
+    """Read and validate a pipeline file; unknown stages or parameters name their line."""
+    path = resolve_pipeline_path(pipeline)
+    data, lines = load_yaml_with_lines(path)
+    unknown_keys = set(data) - {"description", "stages"}
+    if unknown_keys:
+        key = sorted(unknown_keys)[0]
+        raise ConfigError(f"{path}:{lines.get((key,), 1)}: unknown key '{key}' (expected: description, stages)")
+    stages = data.get("stages")
+    if not isinstance(stages, dict) or not stages:
+        raise ConfigError(f"{path}: 'stages' must be a non-empty mapping of stage name to parameters")
+    configs: dict[str, StageConfig] = {}
+    for name, overrides in stages.items():
+        if name not in STAGES:
+            known = ", ".join(STAGES)
+            raise ConfigError(f"{path}:{lines.get(('stages', name), 1)}: unknown stage '{name}' (known: {known})")
+        if overrides is None:
+            overrides = {}
+        if not isinstance(overrides, dict):
+            raise ConfigError(f"{path}:{lines.get(('stages', name), 1)}: parameters of '{name}' must be a mapping")
+        model = STAGES[name].load_config_model()
+        configs[name] = validate(model, overrides, source=str(path), lines=lines, prefix=("stages", name))
+    return Pipeline(
+        name=path.stem,
+        source=str(path),
+        description=str(data.get("description", "")),
+        stages=tuple(stages),
+        configs=configs,
+    )
+
+
+def _file_digest(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _log_identity(log: Path) -> dict[str, Any]:
+    """Cheap identity of a (possibly huge) log: every file's name, size and modification time."""
+    files = sorted(p for p in log.rglob("*") if p.is_file()) if log.is_dir() else [log]
+    return {str(p.relative_to(log) if log.is_dir() else p.name): [p.stat().st_size, p.stat().st_mtime_ns] for p in files}
+
+
+def fingerprint(spec: StageSpec, ctx: StageContext) -> str:
+    """Hash of what a stage's result depends on: parameters, topics, rig, log identity, input contents."""
+    inputs: dict[str, Any] = {}
+    for name in (*spec.inputs, *spec.optional_inputs):
+        path = ctx.path(name)
+        inputs[name] = _file_digest(path) if path.is_file() else None
+    document = {
+        "stage": spec.name,
+        "config": ctx.config.model_dump(mode="json"),
+        "profiler_topic": ctx.profiler_topic,
+        "scanner_topic": ctx.scanner_topic,
+        "rig": _file_digest(ctx.rig) if ctx.rig is not None and ctx.rig.is_file() else None,
+        "log": _log_identity(ctx.log),
+        "inputs": inputs,
+    }
+    return hashlib.sha256(json.dumps(document, sort_keys=True).encode()).hexdigest()
+
+
+def _outputs_intact(spec: StageSpec, ctx: StageContext, recorded: dict[str, Any]) -> bool:
+    sizes = recorded.get("outputs", {})
+    for name in spec.outputs:
+        path = ctx.path(name)
+        if not path.is_file() or sizes.get(name) != path.stat().st_size:
+            return False
+    return True
+
+
+def _select_stages(pipeline: Pipeline, start: str | None, until: str | None) -> list[str]:
+    names = list(pipeline.stages)
+    for bound in (start, until):
+        if bound is not None and bound not in names:
+            raise ConfigError(f"stage '{bound}' is not in pipeline {pipeline.name} (stages: {', '.join(names)})")
+    first = names.index(start) if start else 0
+    last = names.index(until) if until else len(names) - 1
+    if first > last:
+        raise ConfigError(f"--from {start} comes after --until {until}")
+    return names[first : last + 1]
+
+
+def run_pipeline(
+    log: Path,
+    out_dir: Path,
+    pipeline: Pipeline,
+    *,
+    rig: Path | None = None,
+    profiler_topic: str | None = None,
+    scanner_topic: str | None = None,
+    force: bool = False,
+    start: str | None = None,
+    until: str | None = None,
+    progress: ProgressFactory = progress_bar,
+    on_stage: Callable[[str, str], None] | None = None,
+) -> dict[str, Any]:
+    """Run the pipeline's stages in order (resuming), returning a summary per stage.
+
+    ``on_stage(name, status)`` is called with status "start", "skipped" or "done".
+    """
+    if not log.exists():
+        raise StageError(f"log not found: {log}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out_dir / "config.yaml", yaml.safe_dump(pipeline.effective_config(), sort_keys=False))
+    summary: dict[str, Any] = {}
+    for name in _select_stages(pipeline, start, until):
+        spec = STAGES[name]
+        ctx = StageContext(
+            log=log,
+            out_dir=out_dir,
+            config=pipeline.configs[name],
+            rig=rig,
+            profiler_topic=profiler_topic,
+            scanner_topic=scanner_topic,
+            progress=progress,
+        )
+        missing = [n for n in spec.inputs if not ctx.path(n).is_file()]
+        if missing:
+            raise StageError(f"stage {name} needs {', '.join(missing)} in {out_dir}: run the stages before it first")
+        key = fingerprint(spec, ctx)
+        recorded = read_report(out_dir).get("pipeline", {}).get("stages", {}).get(name, {})
+        if not force and recorded.get("fingerprint") == key and _outputs_intact(spec, ctx, recorded):
+            logger.info("stage %s: up to date, skipped", name)
+            summary[name] = {"status": "skipped", **{k: recorded[k] for k in ("wall_s",) if k in recorded}}
+            if on_stage:
+                on_stage(name, "skipped")
+            continue
+        if on_stage:
+            on_stage(name, "start")
+        with stage_clock() as clock:
+            try:
+                section = spec.load_function()(ctx)
+            except LasermapError as err:
+                raise type(err)(f"stage {name}: {err}") from err
+        clock.stop()
+        figures = clock.figures()
+        update_report(out_dir, name, {**section, **figures})
+        _record_stage(out_dir, spec, ctx, key, figures)
+        summary[name] = {"status": "done", **figures}
+        if on_stage:
+            on_stage(name, "done")
+    return summary
+
+
+def _record_stage(out_dir: Path, spec: StageSpec, ctx: StageContext, key: str, figures: dict[str, float]) -> None:
+    report = read_report(out_dir)
+    pipeline_section = report.get("pipeline", {})
+    stages = pipeline_section.get("stages", {})
+    stages[spec.name] = {
+        "fingerprint": key,
+        "outputs": {n: ctx.path(n).stat().st_size for n in spec.outputs if ctx.path(n).is_file()},
+        **figures,
+    }
+    pipeline_section["stages"] = stages
+    update_report(out_dir, "pipeline", pipeline_section)
+
+
+def run_survey(
+    log: Path,
+    out_dir: Path,
+    *,
+    pipeline: Path | str | None = None,
+    rig: Path | None = None,
+    force: bool = False,
+    profiler_topic: str | None = None,
+    scanner_topic: str | None = None,
+) -> dict[str, Any]:
+    """Process one survey end to end (the unit of `lasermap batch`); returns the stage summary."""
+    spec = load_pipeline(pipeline)
+    summary = run_pipeline(
+        Path(log),
+        Path(out_dir),
+        spec,
+        rig=rig,
+        force=force,
+        profiler_topic=profiler_topic,
+        scanner_topic=scanner_topic,
+        progress=_silent_progress,
+    )
+    return {"log": str(log), "out_dir": str(out_dir), "pipeline": spec.name, "stages": summary}
+
+
+def _ignore(n: int = 1) -> None:
+    return None
+
+
+class _NullProgress(AbstractContextManager[ProgressCallback]):
+    def __enter__(self) -> ProgressCallback:
+        return _ignore
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+
+def _silent_progress(description: str, total: int | None, unit: str) -> AbstractContextManager[ProgressCallback]:
+    return _NullProgress()

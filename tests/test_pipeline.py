@@ -1,0 +1,127 @@
+"""The stage machinery of `lasermap run`: validation, resuming, forcing, interruption."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from lasermap_cli import pipeline as pipeline_module
+from lasermap_cli.config.base import StageConfig
+from lasermap_cli.errors import ConfigError, StageError
+from lasermap_cli.io.atomic import atomic_write_text
+from lasermap_cli.pipeline import StageContext, StageSpec, load_pipeline, run_pipeline
+
+CALLS: list[str] = []
+
+
+class FakeConfig(StageConfig):
+    factor: int = 1
+    fail: bool = False
+
+
+def first_stage(ctx: StageContext) -> dict[str, Any]:
+    CALLS.append("first")
+    assert isinstance(ctx.config, FakeConfig)
+    atomic_write_text(ctx.path("a.txt"), f"{ctx.log.read_text()}x{ctx.config.factor}\n")
+    return {"lines": 1}
+
+
+def second_stage(ctx: StageContext) -> dict[str, Any]:
+    CALLS.append("second")
+    assert isinstance(ctx.config, FakeConfig)
+    if ctx.config.fail:
+        raise KeyboardInterrupt
+    atomic_write_text(ctx.path("b.txt"), ctx.path("a.txt").read_text() * 2)
+    return {}
+
+
+FAKE_STAGES = {
+    "first": StageSpec("first", f"{__name__}:first_stage", f"{__name__}:FakeConfig", outputs=("a.txt",)),
+    "second": StageSpec(
+        "second", f"{__name__}:second_stage", f"{__name__}:FakeConfig", inputs=("a.txt",), outputs=("b.txt",)
+    ),
+}
+
+
+@pytest.fixture
+def fake_stages(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(pipeline_module, "STAGES", FAKE_STAGES)
+    CALLS.clear()
+
+
+def write_pipeline(tmp_path: Path, body: str) -> Path:
+    path = tmp_path / "p.yaml"
+    path.write_text(body)
+    return path
+
+
+@pytest.fixture
+def log(tmp_path: Path) -> Path:
+    path = tmp_path / "log.txt"
+    path.write_text("data")
+    return path
+
+
+def test_stages_run_then_skip_then_rerun_when_parameters_change(fake_stages: None, tmp_path: Path, log: Path) -> None:
+    out = tmp_path / "out"
+    spec = load_pipeline(write_pipeline(tmp_path, "stages:\n  first: {}\n  second: {}\n"))
+    summary = run_pipeline(log, out, spec)
+    assert [s["status"] for s in summary.values()] == ["done", "done"]
+    assert (out / "b.txt").read_text() == "datax1\n" * 2
+    assert run_pipeline(log, out, spec)["first"]["status"] == "skipped"
+    assert CALLS == ["first", "second"]
+
+    changed = load_pipeline(write_pipeline(tmp_path, "stages:\n  first: {factor: 2}\n  second: {}\n"))
+    run_pipeline(log, out, changed)
+    assert CALLS == ["first", "second", "first", "second"]  # second reruns: its input changed
+    assert (out / "b.txt").read_text() == "datax2\n" * 2
+
+    run_pipeline(log, out, changed, force=True, start="second")
+    assert CALLS[-1] == "second" and len(CALLS) == 5
+    (out / "b.txt").write_text("tampered")
+    run_pipeline(log, out, changed)
+    assert (out / "b.txt").read_text() == "datax2\n" * 2
+
+
+def test_interrupted_run_resumes_from_first_incomplete_stage(fake_stages: None, tmp_path: Path, log: Path) -> None:
+    out = tmp_path / "out"
+    failing = load_pipeline(write_pipeline(tmp_path, "stages:\n  first: {}\n  second: {fail: true}\n"))
+    with pytest.raises(KeyboardInterrupt):
+        run_pipeline(log, out, failing)
+    assert (out / "a.txt").is_file() and not (out / "b.txt").exists()
+    fixed = load_pipeline(write_pipeline(tmp_path, "stages:\n  first: {}\n  second: {}\n"))
+    summary = run_pipeline(log, out, fixed)
+    assert summary["first"]["status"] == "skipped" and summary["second"]["status"] == "done"
+    reference = tmp_path / "reference"
+    run_pipeline(log, reference, fixed)
+    assert (out / "b.txt").read_bytes() == (reference / "b.txt").read_bytes()
+
+
+def test_missing_inputs_and_bad_ranges(fake_stages: None, tmp_path: Path, log: Path) -> None:
+    spec = load_pipeline(write_pipeline(tmp_path, "stages:\n  first: {}\n  second: {}\n"))
+    with pytest.raises(StageError, match=r"stage second needs a\.txt"):
+        run_pipeline(log, tmp_path / "out", spec, start="second")
+    with pytest.raises(ConfigError, match="'third' is not in pipeline"):
+        run_pipeline(log, tmp_path / "out", spec, until="third")
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("stages:\n  first: {}\n  sekond: {}\n", r"p\.yaml:3: unknown stage 'sekond'"),
+        ("stages:\n  first:\n    factr: 3\n", r"p\.yaml:3: unknown parameter 'stages\.first\.factr'"),
+        ("stages:\n  first:\n    factor: lots\n", r"p\.yaml:3: 'stages\.first\.factor'"),
+        ("stage:\n  first: {}\n", r"p\.yaml:1: unknown key 'stage'"),
+        ("stages: []\n", "'stages' must be a non-empty mapping"),
+    ],
+)
+def test_pipeline_errors_name_the_line(fake_stages: None, tmp_path: Path, body: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        load_pipeline(write_pipeline(tmp_path, body))
+
+
+def test_unknown_pipeline_lists_the_known_ones() -> None:
+    with pytest.raises(ConfigError, match="known pipelines: .*backpack"):
+        load_pipeline("no-such-pipeline")
