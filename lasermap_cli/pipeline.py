@@ -132,7 +132,12 @@ STAGES: dict[str, StageSpec] = {
             "export",
             "lasermap_cli.stages.export:run",
             "lasermap_cli.config.export:ExportConfig",
-            optional_inputs=("cloud.laz", "cloud_unwound.laz", "trajectory.tum", "trajectory_2d.tum"),
+            optional_inputs=(
+                "cloud.laz",
+                "cloud_unwound.laz",
+                "trajectory.tum",
+                "trajectory_2d.tum",
+            ),
             outputs=("occupancy.pgm", "occupancy.yaml"),
         ),
     ]
@@ -179,21 +184,31 @@ def load_pipeline(pipeline: str | os.PathLike[str] | None = None) -> Pipeline:
     unknown_keys = set(data) - {"description", "stages"}
     if unknown_keys:
         key = sorted(unknown_keys)[0]
-        raise ConfigError(f"{path}:{lines.get((key,), 1)}: unknown key '{key}' (expected: description, stages)")
+        raise ConfigError(
+            f"{path}:{lines.get((key,), 1)}: unknown key '{key}' (expected: description, stages)"
+        )
     stages = data.get("stages")
     if not isinstance(stages, dict) or not stages:
-        raise ConfigError(f"{path}: 'stages' must be a non-empty mapping of stage name to parameters")
+        raise ConfigError(
+            f"{path}: 'stages' must be a non-empty mapping of stage name to parameters"
+        )
     configs: dict[str, StageConfig] = {}
     for name, overrides in stages.items():
         if name not in STAGES:
             known = ", ".join(STAGES)
-            raise ConfigError(f"{path}:{lines.get(('stages', name), 1)}: unknown stage '{name}' (known: {known})")
+            raise ConfigError(
+                f"{path}:{lines.get(('stages', name), 1)}: unknown stage '{name}' (known: {known})"
+            )
         if overrides is None:
             overrides = {}
         if not isinstance(overrides, dict):
-            raise ConfigError(f"{path}:{lines.get(('stages', name), 1)}: parameters of '{name}' must be a mapping")
+            raise ConfigError(
+                f"{path}:{lines.get(('stages', name), 1)}: parameters of '{name}' must be a mapping"
+            )
         model = STAGES[name].load_config_model()
-        configs[name] = validate(model, overrides, source=str(path), lines=lines, prefix=("stages", name))
+        configs[name] = validate(
+            model, overrides, source=str(path), lines=lines, prefix=("stages", name)
+        )
     return Pipeline(
         name=path.stem,
         source=str(path),
@@ -214,7 +229,13 @@ def _file_digest(path: Path) -> str:
 def _log_identity(log: Path) -> dict[str, Any]:
     """Cheap identity of a (possibly huge) log: every file's name, size and modification time."""
     files = sorted(p for p in log.rglob("*") if p.is_file()) if log.is_dir() else [log]
-    return {str(p.relative_to(log) if log.is_dir() else p.name): [p.stat().st_size, p.stat().st_mtime_ns] for p in files}
+    return {
+        str(p.relative_to(log) if log.is_dir() else p.name): [
+            p.stat().st_size,
+            p.stat().st_mtime_ns,
+        ]
+        for p in files
+    }
 
 
 def fingerprint(spec: StageSpec, ctx: StageContext) -> str:
@@ -248,7 +269,9 @@ def _select_stages(pipeline: Pipeline, start: str | None, until: str | None) -> 
     names = list(pipeline.stages)
     for bound in (start, until):
         if bound is not None and bound not in names:
-            raise ConfigError(f"stage '{bound}' is not in pipeline {pipeline.name} (stages: {', '.join(names)})")
+            raise ConfigError(
+                f"stage '{bound}' is not in pipeline {pipeline.name} (stages: {', '.join(names)})"
+            )
     first = names.index(start) if start else 0
     last = names.index(until) if until else len(names) - 1
     if first > last:
@@ -277,7 +300,10 @@ def run_pipeline(
     if not log.exists():
         raise StageError(f"log not found: {log}")
     out_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out_dir / "config.yaml", yaml.safe_dump(pipeline.effective_config(), sort_keys=False))
+    atomic_write_text(
+        out_dir / "config.yaml",
+        yaml.safe_dump(pipeline.effective_config(), sort_keys=False, allow_unicode=True),
+    )
     summary: dict[str, Any] = {}
     for name in _select_stages(pipeline, start, until):
         spec = STAGES[name]
@@ -292,12 +318,21 @@ def run_pipeline(
         )
         missing = [n for n in spec.inputs if not ctx.path(n).is_file()]
         if missing:
-            raise StageError(f"stage {name} needs {', '.join(missing)} in {out_dir}: run the stages before it first")
+            raise StageError(
+                f"stage {name} needs {', '.join(missing)} in {out_dir}: run the stages before it first"
+            )
         key = fingerprint(spec, ctx)
         recorded = read_report(out_dir).get("pipeline", {}).get("stages", {}).get(name, {})
-        if not force and recorded.get("fingerprint") == key and _outputs_intact(spec, ctx, recorded):
+        if (
+            not force
+            and recorded.get("fingerprint") == key
+            and _outputs_intact(spec, ctx, recorded)
+        ):
             logger.info("stage %s: up to date, skipped", name)
-            summary[name] = {"status": "skipped", **{k: recorded[k] for k in ("wall_s",) if k in recorded}}
+            summary[name] = {
+                "status": "skipped",
+                **{k: recorded[k] for k in ("wall_s",) if k in recorded},
+            }
             if on_stage:
                 on_stage(name, "skipped")
             continue
@@ -318,7 +353,9 @@ def run_pipeline(
     return summary
 
 
-def _record_stage(out_dir: Path, spec: StageSpec, ctx: StageContext, key: str, figures: dict[str, float]) -> None:
+def _record_stage(
+    out_dir: Path, spec: StageSpec, ctx: StageContext, key: str, figures: dict[str, float]
+) -> None:
     report = read_report(out_dir)
     pipeline_section = report.get("pipeline", {})
     stages = pipeline_section.get("stages", {})
@@ -368,5 +405,7 @@ class _NullProgress(AbstractContextManager[ProgressCallback]):
         return None
 
 
-def _silent_progress(description: str, total: int | None, unit: str) -> AbstractContextManager[ProgressCallback]:
+def _silent_progress(
+    description: str, total: int | None, unit: str
+) -> AbstractContextManager[ProgressCallback]:
     return _NullProgress()

@@ -38,9 +38,15 @@ def second_stage(ctx: StageContext) -> dict[str, Any]:
 
 
 FAKE_STAGES = {
-    "first": StageSpec("first", f"{__name__}:first_stage", f"{__name__}:FakeConfig", outputs=("a.txt",)),
+    "first": StageSpec(
+        "first", f"{__name__}:first_stage", f"{__name__}:FakeConfig", outputs=("a.txt",)
+    ),
     "second": StageSpec(
-        "second", f"{__name__}:second_stage", f"{__name__}:FakeConfig", inputs=("a.txt",), outputs=("b.txt",)
+        "second",
+        f"{__name__}:second_stage",
+        f"{__name__}:FakeConfig",
+        inputs=("a.txt",),
+        outputs=("b.txt",),
     ),
 }
 
@@ -64,7 +70,9 @@ def log(tmp_path: Path) -> Path:
     return path
 
 
-def test_stages_run_then_skip_then_rerun_when_parameters_change(fake_stages: None, tmp_path: Path, log: Path) -> None:
+def test_stages_run_then_skip_then_rerun_when_parameters_change(
+    fake_stages: None, tmp_path: Path, log: Path
+) -> None:
     out = tmp_path / "out"
     spec = load_pipeline(write_pipeline(tmp_path, "stages:\n  first: {}\n  second: {}\n"))
     summary = run_pipeline(log, out, spec)
@@ -73,7 +81,9 @@ def test_stages_run_then_skip_then_rerun_when_parameters_change(fake_stages: Non
     assert run_pipeline(log, out, spec)["first"]["status"] == "skipped"
     assert CALLS == ["first", "second"]
 
-    changed = load_pipeline(write_pipeline(tmp_path, "stages:\n  first: {factor: 2}\n  second: {}\n"))
+    changed = load_pipeline(
+        write_pipeline(tmp_path, "stages:\n  first: {factor: 2}\n  second: {}\n")
+    )
     run_pipeline(log, out, changed)
     assert CALLS == ["first", "second", "first", "second"]  # second reruns: its input changed
     assert (out / "b.txt").read_text() == "datax2\n" * 2
@@ -85,9 +95,13 @@ def test_stages_run_then_skip_then_rerun_when_parameters_change(fake_stages: Non
     assert (out / "b.txt").read_text() == "datax2\n" * 2
 
 
-def test_interrupted_run_resumes_from_first_incomplete_stage(fake_stages: None, tmp_path: Path, log: Path) -> None:
+def test_interrupted_run_resumes_from_first_incomplete_stage(
+    fake_stages: None, tmp_path: Path, log: Path
+) -> None:
     out = tmp_path / "out"
-    failing = load_pipeline(write_pipeline(tmp_path, "stages:\n  first: {}\n  second: {fail: true}\n"))
+    failing = load_pipeline(
+        write_pipeline(tmp_path, "stages:\n  first: {}\n  second: {fail: true}\n")
+    )
     with pytest.raises(KeyboardInterrupt):
         run_pipeline(log, out, failing)
     assert (out / "a.txt").is_file() and not (out / "b.txt").exists()
@@ -111,17 +125,22 @@ def test_missing_inputs_and_bad_ranges(fake_stages: None, tmp_path: Path, log: P
     ("body", "message"),
     [
         ("stages:\n  first: {}\n  sekond: {}\n", r"p\.yaml:3: unknown stage 'sekond'"),
-        ("stages:\n  first:\n    factr: 3\n", r"p\.yaml:3: unknown parameter 'stages\.first\.factr'"),
+        (
+            "stages:\n  first:\n    factr: 3\n",
+            r"p\.yaml:3: unknown parameter 'stages\.first\.factr'",
+        ),
         ("stages:\n  first:\n    factor: lots\n", r"p\.yaml:3: 'stages\.first\.factor'"),
         ("stage:\n  first: {}\n", r"p\.yaml:1: unknown key 'stage'"),
         ("stages: []\n", "'stages' must be a non-empty mapping"),
     ],
 )
-def test_pipeline_errors_name_the_line(fake_stages: None, tmp_path: Path, body: str, message: str) -> None:
+def test_pipeline_errors_name_the_line(
+    fake_stages: None, tmp_path: Path, body: str, message: str
+) -> None:
     with pytest.raises(ConfigError, match=message):
         load_pipeline(write_pipeline(tmp_path, body))
 
 
 def test_unknown_pipeline_lists_the_known_ones() -> None:
-    with pytest.raises(ConfigError, match="known pipelines: .*backpack"):
+    with pytest.raises(ConfigError, match=r"known pipelines: .*backpack"):
         load_pipeline("no-such-pipeline")

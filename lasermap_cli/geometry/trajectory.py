@@ -29,7 +29,9 @@ class Trajectory:
         times = np.asarray(self.times, dtype=np.float64)
         translations = np.asarray(self.translations, dtype=np.float64).reshape(-1, 3)
         if self.rotations.single:
-            object.__setattr__(self, "rotations", Rotation.from_quat(self.rotations.as_quat()[None, :]))
+            object.__setattr__(
+                self, "rotations", Rotation.from_quat(self.rotations.as_quat()[None, :])
+            )
         if times.ndim != 1 or len(times) == 0:
             raise InputError("a trajectory needs at least one pose")
         if len(self.rotations) != len(times) or len(translations) != len(times):

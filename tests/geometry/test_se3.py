@@ -30,7 +30,9 @@ def test_compose_and_transform_points_agree() -> None:
     T_a_b, T_b_c = random_transforms(2, seed=3)
     points_c = np.random.default_rng(1).normal(size=(10, 3))
     points_a = transform_points(T_a_b, transform_points(T_b_c, points_c))
-    np.testing.assert_allclose(transform_points(compose(T_a_b, T_b_c), points_c), points_a, atol=1e-12)
+    np.testing.assert_allclose(
+        transform_points(compose(T_a_b, T_b_c), points_c), points_a, atol=1e-12
+    )
 
 
 def test_rotation_translation_round_trip() -> None:

@@ -17,8 +17,12 @@ from lasermap_cli.io.trajectories import read_tum, write_kitti, write_tum
 
 def sample_trajectory() -> Trajectory:
     times = 1.7e9 + np.linspace(0.0, 2.0, 21)
-    rotations = Rotation.from_euler("xyz", np.column_stack([np.zeros(21), np.zeros(21), np.linspace(0, 90, 21)]), degrees=True)
-    return Trajectory(times, rotations, np.column_stack([times - times[0], np.zeros(21), np.ones(21)]))
+    rotations = Rotation.from_euler(
+        "xyz", np.column_stack([np.zeros(21), np.zeros(21), np.linspace(0, 90, 21)]), degrees=True
+    )
+    return Trajectory(
+        times, rotations, np.column_stack([times - times[0], np.zeros(21), np.ones(21)])
+    )
 
 
 def test_tum_round_trip_keeps_nanoseconds(tmp_path: Path) -> None:
@@ -52,13 +56,22 @@ def test_tum_errors(tmp_path: Path) -> None:
 def test_rig_round_trip(tmp_path: Path) -> None:
     rig = Rig(
         sensors={
-            "profiler": SensorMount(frame="profiler", topic="/profiler/scan", translation=(0.1, 0.0, 0.05)),
-            "scanner": SensorMount(frame="scanner", translation=(0.0, 0.0, 0.35), rotation_rpy_deg=(1.0, -2.0, 3.0), time_offset=0.01),
+            "profiler": SensorMount(
+                frame="profiler", topic="/profiler/scan", translation=(0.1, 0.0, 0.05)
+            ),
+            "scanner": SensorMount(
+                frame="scanner",
+                translation=(0.0, 0.0, 0.35),
+                rotation_rpy_deg=(1.0, -2.0, 3.0),
+                time_offset=0.01,
+            ),
         }
     )
     again = read_rig(write_rig(tmp_path / "rig.yaml", rig, header="test rig"))
     assert again == rig
-    np.testing.assert_allclose(again.sensor("scanner").T_base_sensor, rig.sensor("scanner").T_base_sensor)
+    np.testing.assert_allclose(
+        again.sensor("scanner").T_base_sensor, rig.sensor("scanner").T_base_sensor
+    )
     moved = rig.sensor("scanner").with_matrix(rig.sensor("scanner").T_base_sensor)
     np.testing.assert_allclose(moved.rotation_rpy_deg, (1.0, -2.0, 3.0), atol=1e-9)
 

@@ -1,0 +1,37 @@
+# lasermap calibrate: the 3D sensor's mount by minimising the Rényi quadratic entropy of the
+# unwound cloud with Powell, coarse to fine (every default written out).
+# Use with `lasermap calibrate LOG --trajectory T.tum -o rig.yaml --config configs/calibrate.yaml`;
+# a file naming only some keys overrides just those.
+
+# --- what is estimated
+parameters: [x, y, z, roll, pitch, yaw]  # of x y z roll pitch yaw time_offset (deltas to the
+                         # prior: m, deg about the base axes, s); weakly observable ones are held
+max_translation: 0.25    # largest correction of the prior, m
+max_rotation_deg: 10.0   # largest correction of the prior, deg
+max_time_offset: 0.05    # largest time offset correction, s
+weak_ratio: 0.05         # hold a parameter whose entropy curvature is below this × the strongest
+                         # of its kind (e.g. the height of a scanner on a rig that only yaws)
+hold_weak: true          # false: optimise every parameter asked for, observable or not
+
+# --- the entropy (closest-point RQE, Sheehan et al. 2012)
+sigmas: [0.2, 0.08, 0.03, 0.015]  # kernel σ schedule, coarse to fine, m
+translation_sigma_max: 0.05       # translations/time offset join only at σ ≤ this, m
+radius_factor: 3.0       # pair search radius in σ
+min_dt: 1.0              # least time between the two points of a pair, s (about one sweep, so a
+                         # point meets other passes over its surface, not its own scan line)
+query_voxel: 0.05        # one query point per voxel of the prior cloud, m
+max_queries: 10000       # query points, fixed for the whole run
+max_neighbours: 32       # pairs kept per query (a random subset of those in the radius, weighted)
+reference_voxel_factor: 1.0  # candidates: one point per (factor·σ voxel, min_dt time block)
+pool_points: 1500000     # scanner points (random subset of the log) the calibration uses
+min_range: 0.5           # drop returns nearer than this, m
+max_range: 60.0          # drop returns farther than this, m
+blind_sectors_deg: []    # azimuth intervals dropped, as for unwind, deg
+
+# --- Powell
+xtol: 0.02               # in steps of 1 cm / 0.5° / 2 ms at the finest σ (scaled up with σ)
+ftol: 1.0e-6             # relative change of the entropy
+max_rounds: 4            # pair searches per σ at most
+move_tolerance: 0.2      # repeat a σ with fresh pairs while a round moves points > this·σ
+max_evaluations: 3000    # entropy evaluations in all
+seed: 0                  # seed of the random choices (pool, queries, pairs)

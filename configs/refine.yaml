@@ -1,0 +1,44 @@
+# lasermap refine: semi-rigid SLAM, a 6-DoF pose per scanner slice (every default written out).
+# Use with `lasermap refine LOG --trajectory T.tum --rig rig.yaml -o OUT --config configs/refine.yaml`;
+# a file naming only some keys overrides just those.
+
+# --- points
+min_range: 0.5           # drop scanner points nearer than this, m (the person carrying the rig)
+max_range: 60.0          # drop scanner points farther than this, m
+min_separation: 1.5      # pairs only between points recorded this far apart, s: points of the
+                         # same sweep share the same pose error and tell nothing; the head's
+                         # return sweep (well under one 6 s period later) already sees the same
+                         # surfaces from elsewhere in the gait (1.5 s: 13 mm RMS vs 16 mm at 6 s)
+
+# --- step 1: globally consistent scan matching (LUM) over rigid sections
+section_every: 100       # a section representative every N slices (sections span ±N slices)
+section_iterations: 0    # LUM iterations (0: skip; the planar SLAM is already consistent)
+section_voxel: 0.2       # voxel of each section's points, m
+section_min_pairs: 250   # closest-point pairs needed to link two sections
+match_distance: 0.25     # pair distance of the sections, m
+
+# --- step 2: the semi-rigid solve over every slice pose
+semirigid_iterations: 10 # outer iterations, re-pairing each time (stops early when converged)
+semirigid_voxel: 0.1     # voxel of each slice's own points, m (more points: slower, steadier)
+semirigid_match_distance: 0.1 # pair distance, m
+smooth_translation: 0.01 # σ of the correction's random walk between consecutive slices, m/√s;
+                         # higher follows the gait more freely but fits more noise
+smooth_rotation_deg: 0.3 # its rotation σ, deg/√s
+prior_translation: 0.05  # σ holding each rig position near the input trajectory, m (0: off)
+normal_neighbours: 10    # neighbours of a normal estimate (same time block)
+min_planarity: 0.95      # flatness needed at a pair's target point (1 − 3λmin/Σλ)
+robust_kernel: cauchy    # M-estimator on point pairs: none | huber | cauchy (people walking by)
+robust_c: 1.5            # kernel constant in robust σ (1.4826·MAD of the residuals)
+min_sigma: 0.003         # lower bound of that σ, m
+
+# --- ground constraint: a horizontal floor plane below the rig, a fixed scan to link to
+ground: true             # on for walking rigs on flat floors
+ground_radius: 3.0       # floor points within this horizontal distance of the rig, m
+ground_below: 0.5        # … and at least this far below it, m
+floor_height: null       # map z of the floor; null: estimated, then refined with the poses
+
+# --- convergence and resources
+tolerance_m: 0.0002      # stop when no pose moves more than this in an iteration, m
+tolerance_deg: 0.005     # … and none turns more than this, deg
+workers: -1              # k-d tree query threads (-1: all cores)
+figure_points: 400000    # points drawn in the before/after PNGs

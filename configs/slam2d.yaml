@@ -1,0 +1,77 @@
+# lasermap slam2d: 2D SDF-SLAM of the horizontal profiler (every default written out).
+# Use with `lasermap slam2d LOG -o OUT --config configs/slam2d.yaml`; a file naming only some
+# keys overrides just those.
+
+# --- TSD grid: the map the scans are tracked against
+cell_size: 0.05          # TSD cell size, m (2.5–5 cm)
+truncation: 0.1          # truncation radius of the signed distance, m (a few cells)
+max_weight: 50.0         # weight cap of a cell; lower forgets faster (people, doors)
+model_min_weight: 0.0    # the model scan sees only cells integrated more often than this, so a
+                         # person walking by (few updates per cell) does not drag the tracking
+model_range: 30.0        # returns and model rays beyond this range are ignored, m
+# dynamic objects: a short run of returns standing in front of the background on both sides (a
+# person) is kept out of ICP unless most of its points lie on map cells of static weight; in a
+# corridor a person is otherwise often the only feature along the axis and the tracking follows
+dynamic_rejection: true  # false: match every return
+blob_max_width: 0.7      # widest blob, m (distance of its end points; a person is ~0.4 m)
+blob_min_jump: 0.25      # the beams beside a blob return at least this much farther (or none), m
+blob_min_beams: 3        # fewest returns of a blob (single far returns are edges, not people)
+static_min_weight: 8.0   # a blob whose points mostly lie on cells integrated this often is static
+                         # (pillar, furniture) and matched; a walking person leaves lighter cells
+deskew: true             # undo the motion during a scan with the constant-velocity estimate
+map_normals: true        # model normals from the TSD gradient (far, sparse surfaces keep their
+                         # orientation); false: from neighbouring model-scan points only
+max_incidence_deg: 80.0  # model points whose surface the ray meets more obliquely are not matched
+                         # (their noisy normals would couple range noise into a corridor's axis)
+
+# --- RANSAC pre-registration (model vs scene, 2-point hypotheses)
+ransac: fallback         # always | fallback (only when ICP from the prediction fails) | off
+ransac_iterations: 50    # model point pairs drawn per scan
+ransac_subsample: 4      # use every n-th model and scene point
+ransac_max_translation: 0.3   # admissible correction of the constant-velocity prediction, m
+ransac_max_rotation_deg: 15.0 # admissible rotation correction, deg
+ransac_pair_tolerance: 0.05   # scene pair distance must agree with the model pair's within, m
+inlier_distance: 0.1     # a scene point with a model point this near is an inlier, m
+
+# --- ICP refinement (point-to-line, normals from the model scan)
+icp_iterations: 20       # maximum iterations
+icp_max_distance: 0.3    # first correspondence gate, m (halves each iteration)
+icp_min_distance: 0.05   # final correspondence gate, m
+icp_huber: 0.02          # Huber threshold of the point-to-line residuals, m
+motion_sigma_xy: 0.01    # σ of the constant-velocity prediction per scan, m: a prior in ICP, so
+                         # along a direction the scan cannot observe (a corridor's axis) the
+                         # prediction holds; lower trusts the prediction more
+motion_sigma_yaw_deg: 0.5 # its yaw σ, deg
+range_sigma: 0.01        # σ of a point-to-line residual, m (the profiler's range noise)
+
+# --- match check: a scan that fails is not integrated, reported, and the prediction kept
+min_points: 20           # fewest overlapping points for a match
+min_inlier_ratio: 0.6    # fewest inliers among the overlapping points
+max_rms: 0.05            # largest point-to-line RMS of the inliers, m
+max_prediction_gap: 1.0  # after a gap in the scans this long, predict no motion, s
+velocity_window: 1       # the prediction's velocity is the motion over this many matched scans
+stationary_range_change: 0.0 # zero-velocity detection: when the 90th percentile of the beam-wise
+                         # range change to the last scan is below this (m), the pose is held and
+                         # the velocity zeroed; 0 = off (≈ 3σ of the range noise when used)
+
+# --- submaps and loop closure (pose graph, Levenberg-Marquardt)
+submap_scans: 100        # scans per submap; each scan goes into the two youngest submaps
+loop_closure: true       # search, verify and close loops between non-consecutive submaps
+loop_search_radius: 5.0  # candidate submap centres within this distance, m
+loop_search_growth: 0.05 # plus this fraction of the distance walked so far (drift grows)
+loop_min_separation: 3   # fewest submaps between the two ends of a loop
+loop_min_inlier_ratio: 0.7 # inlier vote (of the overlapping points) to accept a loop
+loop_min_inliers: 100    # fewest inlier points of an accepted loop
+loop_voxel: 0.05         # voxel size of a submap's point cloud, m
+odometry_sigma_xy: 0.02  # σ of a tracked submap-to-submap edge, m
+odometry_sigma_yaw_deg: 0.2 # its yaw σ, deg
+loop_sigma_xy: 0.03      # σ of a loop edge, m (its information keeps the registration's own shape:
+                         # a corridor's axis stays weak)
+loop_sigma_yaw_deg: 0.3  # its yaw σ, deg (a cap on the yaw information)
+seed: 0                  # seed of the RANSAC draws
+
+# --- output map (map_2d.pgm/.yaml, rebuilt from the corrected trajectory)
+map_resolution: 0.05     # occupancy cell size, m
+map_scan_stride: 2       # the rays of every n-th scan carve free space
+map_occupied_ratio: 0.35 # hits / (hits + misses) above this → occupied
+map_free_ratio: 0.1      # below this (with at least one miss) → free

@@ -1,0 +1,102 @@
+"""``lasermap simulate``: write a simulated backpack survey (log + ground truth)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+__all__ = ["simulate"]
+
+
+def simulate(
+    out: Path = typer.Option(
+        ..., "--out", "-o", file_okay=False, help="Output folder (created if missing)."
+    ),
+    preset: str = typer.Option(
+        "sample", "--preset", "-p", help="Survey size: tiny (tests), sample (40 s), paper (185 s)."
+    ),
+    fmt: str = typer.Option(
+        "bag", "--format", "-f", help="Log format: bag (ROS1), ros2 (ROS2 bag folder), mcap."
+    ),
+    seed: int | None = typer.Option(None, "--seed", help="Random seed (default: the preset's, 0)."),
+    duration: float | None = typer.Option(
+        None, "--duration", min=1.0, help="Survey length in seconds (default: the preset's)."
+    ),
+    people: int | None = typer.Option(
+        None, "--people", min=0, help="People walking through the scene (default: the preset's)."
+    ),
+    variant: str = typer.Option(
+        "rotating",
+        "--variant",
+        help="3D sensor: rotating (Riegl-like scanner) or actuated (2D lidar on a motor).",
+    ),
+    route: str | None = typer.Option(
+        None,
+        "--route",
+        help="Walk: atrium (13 m lap), east (45 m loop), tour (212 m), auto (fits the duration).",
+        rich_help_panel="Walk options",
+    ),
+    compression: str = typer.Option(
+        "none",
+        "--compression",
+        help="bag: none|lz4|bz2 chunks; ros2: none|zstd; mcap: none|lz4|zstd.",
+        rich_help_panel="Log options",
+    ),
+    storage: str = typer.Option(
+        "mcap",
+        "--storage",
+        help="ROS2 bag storage: mcap or sqlite3.",
+        rich_help_panel="Log options",
+    ),
+) -> None:
+    """Simulate a walk through a building with a 2D profiler and a rotating 3D scanner.
+
+    Writes OUT/survey.bag (or OUT/survey/, OUT/survey.mcap) and beside it gt_trajectory.tum,
+    gt_rig.yaml (true extrinsics; the log's /tf_static holds a perturbed guess), gt_scene.ply,
+    gt_occupancy.pgm/.yaml and survey.json. Same seed, same data. Example:
+
+        lasermap simulate -o survey --preset sample --format bag --seed 1
+    """
+    import logging
+
+    from lasermap_cli.errors import ConfigError
+    from lasermap_cli.progress import progress_bar
+    from lasermap_cli.report import stage_clock, update_report
+    from lasermap_cli.simulate import LOG_FORMATS, preset_config, simulate_survey, write_survey
+    from lasermap_cli.simulate.write import check_log_options, message_count
+
+    logger = logging.getLogger(__name__)
+    if fmt not in LOG_FORMATS:
+        raise ConfigError(f"unknown --format '{fmt}' (known: {', '.join(LOG_FORMATS)})")
+    if variant not in ("rotating", "actuated"):
+        raise ConfigError(f"unknown --variant '{variant}' (known: rotating, actuated)")
+    check_log_options(fmt, compression, storage)
+    config = preset_config(
+        preset, seed=seed, duration=duration, people=people, variant=variant, route=route
+    )
+    with stage_clock() as clock:
+        rate_3d = config.scanner_slice_rate if variant == "rotating" else config.actuated_rate
+        expected = int(config.duration * (config.profiler_rate + rate_3d))
+        with progress_bar("simulating", expected, "messages") as advance:
+            survey = simulate_survey(config, progress=advance)
+        with progress_bar("writing", message_count(survey), "messages") as advance:
+            log = write_survey(
+                survey, out, fmt, compression=compression, storage=storage, progress=advance
+            )
+    figures = {
+        "preset": preset,
+        "log": str(log),
+        "format": fmt,
+        **{k: v for k, v in survey.summary.items() if isinstance(v, (int, float, str))},
+        **clock.figures(),
+    }
+    update_report(out, "simulate", figures)
+    logger.info(
+        "wrote %s: %d profiler scans, %d scanner slices (%d points) in %.1f s",
+        log,
+        survey.summary["profiler_scans"],
+        survey.summary["scanner_slices"],
+        survey.summary["scanner_points"],
+        clock.wall_s,
+    )

@@ -1,0 +1,232 @@
+"""``lasermap slam2d``: the planar trajectory and 2D map of the horizontal profiler."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import typer
+
+if TYPE_CHECKING:
+    from contextlib import AbstractContextManager
+
+    from lasermap_cli.config.slam2d import Slam2dConfig
+    from lasermap_cli.progress import ProgressCallback
+
+
+def slam2d(
+    log: Path = typer.Argument(
+        ..., exists=True, help="ROS 1 .bag, ROS 2 bag folder or .mcap file."
+    ),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder (created if missing)."),
+    profiler_topic: str | None = typer.Option(
+        None, help="LaserScan topic of the horizontal profiler (default: detected)."
+    ),
+    config: Path | None = typer.Option(
+        None,
+        "--config",
+        exists=True,
+        dir_okay=False,
+        help="YAML overriding the defaults of configs/slam2d.yaml.",
+    ),
+    rig: Path | None = typer.Option(
+        None,
+        "--rig",
+        exists=True,
+        dir_okay=False,
+        help="Rig YAML; its 'profiler' extrinsic replaces the log's /tf_static.",
+    ),
+) -> None:
+    """Track the horizontal profiler with a TSD-grid SLAM (RANSAC + point-to-line ICP, no IMU or
+    odometry needed), close loops between submaps, and write OUT/trajectory_2d.tum (base_link in
+    map at each scan's mid time), OUT/map_2d.pgm + map_2d.yaml (map_server), OUT/map_2d.png and
+    the "slam2d" section of OUT/report.json.
+
+    Example:
+
+        lasermap slam2d survey/survey.bag -o out --config configs/slam2d.yaml
+    """
+    from lasermap_cli.config.base import load_config
+    from lasermap_cli.config.slam2d import Slam2dConfig
+    from lasermap_cli.progress import progress_bar
+
+    cfg = load_config(Slam2dConfig, config)
+    figures = run_stage(
+        log, out, cfg, rig=rig, profiler_topic=profiler_topic, progress=progress_bar
+    )
+    typer.echo(
+        f"slam2d: {figures['scans']} scans, {figures['matched']} matched, "
+        f"{figures['failed_count']} failed, {figures['loop_closures']} loop closures, "
+        f"{figures['scans_per_s']:.0f} scans/s → {out}"
+    )
+
+
+def run_stage(
+    log: Path,
+    out: Path,
+    cfg: Slam2dConfig,
+    *,
+    rig: Path | None = None,
+    profiler_topic: str | None = None,
+    progress: Any = None,
+) -> dict[str, Any]:
+    """Read the log, run the SLAM, write the outputs and the report section; returns the figures.
+
+    ``progress`` is a factory like `lasermap_cli.progress.progress_bar` (None: no bar). Also
+    used by the pipeline's slam2d stage.
+    """
+    import logging
+    import time
+    from contextlib import nullcontext
+
+    import numpy as np
+
+    from lasermap_cli.errors import StageError
+    from lasermap_cli.io.grids import OccupancyGrid, write_map_server, write_png_preview
+    from lasermap_cli.io.logs import detect_topics, open_log
+    from lasermap_cli.io.records import LaserScan
+    from lasermap_cli.io.rig import read_rig
+    from lasermap_cli.io.trajectories import write_tum
+    from lasermap_cli.report import stage_clock, update_report
+    from lasermap_cli.slam2d.mapping import occupancy_counts, occupancy_from_counts
+    from lasermap_cli.slam2d.slam import Slam2dParams, run_slam2d
+    from lasermap_cli.slam2d.trajectory import base_trajectory, profiler_start_pose
+
+    logger = logging.getLogger("lasermap_cli.commands.slam2d")
+    params = Slam2dParams(
+        **{k: v for k, v in cfg.model_dump().items() if k in Slam2dParams.__dataclass_fields__}
+    )
+    rig_data = read_rig(rig) if rig is not None else None
+    with stage_clock() as clock, open_log(log) as opened:
+        if profiler_topic is None and rig_data is not None and "profiler" in rig_data.sensors:
+            profiler_topic = rig_data.sensors["profiler"].topic
+        topic = detect_topics(opened, profiler_topic=profiler_topic, require_scanner=False).profiler
+        assert topic is not None
+        total = opened.topics()[topic].count
+        base_frame = rig_data.base_frame if rig_data is not None else "base_link"
+        scans: list[LaserScan] = []
+
+        def collect() -> Any:
+            for scan in opened.scans(topic):
+                scans.append(scan)
+                yield scan
+
+        bar: AbstractContextManager[ProgressCallback | None] = (
+            progress("slam2d", total, "scans") if progress is not None else nullcontext(None)
+        )
+        first = next(iter(opened.scans(topic)), None)
+        if first is None:
+            raise StageError(f"{log}: topic {topic} holds no scans")
+        T_base_profiler = _extrinsic(opened, rig_data, base_frame, first.frame_id, logger)
+        slam_start = time.perf_counter()
+        with bar as advance:
+            result = run_slam2d(
+                collect(),
+                params,
+                initial_pose=profiler_start_pose(T_base_profiler),
+                progress=advance,
+            )
+        slam_wall = time.perf_counter() - slam_start
+        if not np.any([s.matched for s in result.status]):
+            raise StageError(f"slam2d: no scan of {topic} could be matched")
+        trajectory = base_trajectory(result.times, result.poses, T_base_profiler)
+        out.mkdir(parents=True, exist_ok=True)
+        write_tum(out / "trajectory_2d.tum", trajectory)
+        hits, misses, corner = occupancy_counts(
+            scans,
+            result.poses,
+            resolution=cfg.map_resolution,
+            max_range=cfg.model_range,
+            scan_stride=cfg.map_scan_stride,
+        )
+        grid = OccupancyGrid(
+            occupancy_from_counts(
+                hits, misses, occupied_ratio=cfg.map_occupied_ratio, free_ratio=cfg.map_free_ratio
+            ),
+            cfg.map_resolution,
+            (corner[0], corner[1], 0.0),
+        )
+        write_map_server(out / "map_2d.yaml", grid)
+        write_png_preview(
+            out / "map_2d.png", grid, trajectory.translations[:, :2], title="slam2d: map and path"
+        )
+    failed = _failures(result.status)
+    for run in failed:
+        logger.warning(
+            "slam2d: %d scan(s) not matched from %.3f to %.3f s: %s",
+            run["scans"],
+            run["start"],
+            run["end"],
+            run["reason"],
+        )
+    matched = int(sum(s.matched for s in result.status))
+    figures = clock.figures()
+    content: dict[str, Any] = {
+        "topic": topic,
+        "scans": len(result.status),
+        "matched": matched,
+        "failed_count": len(result.status) - matched,
+        "failed": failed,
+        "degenerate_scans": int(sum(s.degenerate > 0 for s in result.status)),
+        "ransac_runs": result.ransac_runs,
+        "submaps": len(result.submap_poses),
+        "loop_candidates": result.loop_candidates,
+        "loop_closures": len(result.loops),
+        "loops": [
+            {"old": lc.old, "new": lc.new, "inlier_ratio": round(lc.inlier_ratio, 3)}
+            for lc in result.loops
+        ],
+        "loop_correction_end_m": round(
+            float(np.hypot(*(result.poses[-1, :2] - result.poses_odometry[-1, :2]))), 4
+        ),
+        # tracking incl. reading the scans (the stage's wall_s adds the map, PNG and I/O)
+        "slam_wall_s": round(slam_wall, 3),
+        "scans_per_s": round(len(result.status) / max(slam_wall, 1e-9), 1),
+        **figures,
+        "outputs": ["trajectory_2d.tum", "map_2d.pgm", "map_2d.yaml", "map_2d.png"],
+    }
+    update_report(out, "slam2d", content)
+    return content
+
+
+def _extrinsic(opened: Any, rig: Any, base_frame: str, frame: str, logger: Any) -> Any:
+    """T_base_profiler: the rig file's, else the log's tf, else identity (profiler = base)."""
+    import numpy as np
+
+    if rig is not None and "profiler" in rig.sensors:
+        return rig.sensors["profiler"].T_base_sensor
+    if frame == base_frame:
+        return np.eye(4)
+    tf = opened.tf()
+    if frame and tf.can_transform(base_frame, frame):
+        return tf.lookup(
+            base_frame, frame, None if tf.is_static(base_frame, frame) else opened.start
+        )
+    logger.warning(
+        "slam2d: no transform %s → %s in the log and no rig file; the profiler frame is the base",
+        base_frame,
+        frame or "?",
+    )
+    return np.eye(4)
+
+
+def _failures(status: list[Any]) -> list[dict[str, Any]]:
+    """Runs of consecutive unmatched scans: start/end time, count and the first reason."""
+    runs: list[dict[str, Any]] = []
+    previous_failed = False
+    for s in status:
+        if not s.matched:
+            if previous_failed:
+                runs[-1]["end"] = round(s.time, 6)
+                runs[-1]["scans"] += 1
+            else:
+                runs.append(
+                    {
+                        "start": round(s.time, 6),
+                        "end": round(s.time, 6),
+                        "scans": 1,
+                        "reason": s.reason,
+                    }
+                )
+        previous_failed = not s.matched
+    return runs

@@ -1,0 +1,82 @@
+"""Parameters of the export stage (``lasermap export-map``); defaults in configs/export.yaml."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, field_validator
+
+from lasermap_cli.config.base import StageConfig
+
+__all__ = ["ExportConfig"]
+
+CloudFormat = Literal["laz", "las", "ply", "pcd", "e57"]
+CloudField = Literal["intensity", "time", "slice", "beam"]
+
+
+class ExportConfig(StageConfig):
+    """Cloud file format and fields, filters, dynamic-point removal and the navigation map."""
+
+    # cloud file
+    format: CloudFormat = Field("laz", description="cloud format: laz, las, ply, pcd, e57")
+    fields: tuple[CloudField, ...] = Field(
+        ("intensity", "time", "slice"), description="per-point fields written besides xyz"
+    )
+    chunk_points: int = Field(2_000_000, ge=1000, description="points written per chunk")
+    # filters (applied in this order: crop, dynamic removal, outliers, voxel)
+    crop: tuple[float, float, float, float, float, float] | None = Field(
+        None, description="keep points in xmin, ymin, zmin, xmax, ymax, zmax (m); null: all"
+    )
+    dynamic_removal: bool = Field(False, description="drop points that other passes saw as free")
+    dynamic_voxel: float = Field(0.2, gt=0, description="voxel of the dynamic test, m")
+    dynamic_min_time_gap: float = Field(
+        2.0, ge=0, description="a pass-through counts when this far outside the hit times, s"
+    )
+    dynamic_ray_margin: float = Field(
+        0.3, ge=0, description="rays stop this short of their point (grazing rays), m"
+    )
+    dynamic_ray_fraction: float = Field(
+        0.1, ge=0, lt=1, description="and this fraction of their range (grazing rays), m/m"
+    )
+    dynamic_ray_step: int = Field(1, ge=1, description="cast the ray of every n-th point")
+    dynamic_ratio: float = Field(1.0, gt=0, description="dynamic when passes > ratio × hits")
+    dynamic_min_passes: int = Field(2, ge=1, description="fewest other-time passes to drop")
+    remove_outliers: bool = Field(False, description="statistical outlier removal (open3d)")
+    outlier_neighbors: int = Field(20, ge=2, description="neighbours of the mean distance")
+    outlier_std_ratio: float = Field(2.0, gt=0, description="keep within this many σ")
+    voxel: float = Field(0.0, ge=0, description="voxel down-sampling edge, m; 0: off")
+    # navigation map from the 3D cloud
+    occupancy: bool = Field(False, description="also write occupancy.pgm/.yaml/.png")
+    occupancy_resolution: float = Field(0.05, gt=0, description="cell size of the map, m")
+    robot_height: float = Field(1.0, gt=0, description="top of the robot above the floor, m")
+    step_height: float = Field(
+        0.1, ge=0, description="obstacles lower than this are driven over, m"
+    )
+    floor_height: float | None = Field(None, description="floor z in the map frame; null: estimate")
+    floor_tolerance: float = Field(0.05, gt=0, description="floor points lie this near it, m")
+    max_floor_step: float = Field(
+        0.15, ge=0, description="local floor within this of the global, m"
+    )
+    floor_window: int = Field(5, ge=1, description="sliding window of the local floor, cells")
+    occupancy_min_points: int = Field(2, ge=1, description="band points that make an obstacle")
+    occupancy_rays: bool = Field(
+        True, description="free space along sensor rays projected into the plane (needs poses)"
+    )
+    # trajectory
+    trajectory_format: Literal["none", "tum", "kitti"] = Field(
+        "none", description="also write the survey trajectory in this format"
+    )
+
+    @field_validator("crop")
+    @classmethod
+    def _crop_ordered(
+        cls, value: tuple[float, float, float, float, float, float] | None
+    ) -> tuple[float, float, float, float, float, float] | None:
+        if value is not None and not all(value[i] < value[i + 3] for i in range(3)):
+            raise ValueError("crop needs xmin < xmax, ymin < ymax, zmin < zmax")
+        return value
+
+    @field_validator("fields")
+    @classmethod
+    def _unique_fields(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        return tuple(dict.fromkeys(value))

@@ -1,0 +1,60 @@
+"""Parameters of semi-rigid refinement (``lasermap refine``); defaults in configs/refine.yaml."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from lasermap_cli.config.base import StageConfig
+
+__all__ = ["RefineConfig"]
+
+
+class RefineConfig(StageConfig):
+    """Sections + LUM, the semi-rigid solve over every slice pose, robust weights, the floor."""
+
+    # points
+    min_range: float = Field(0.5, ge=0, description="drop scanner points nearer than this, m")
+    max_range: float = Field(60.0, gt=0, description="drop scanner points farther than this, m")
+    min_separation: float = Field(
+        1.5, gt=0, description="pairs only between points this far apart in time, s"
+    )
+    # step 1: globally consistent scan matching over sections (LUM)
+    section_every: int = Field(100, ge=2, description="a section representative every N slices")
+    section_iterations: int = Field(0, ge=0, description="LUM iterations over the sections")
+    section_voxel: float = Field(0.2, gt=0, description="voxel of the section points, m")
+    section_min_pairs: int = Field(250, ge=3, description="pairs needed to link two sections")
+    match_distance: float = Field(0.25, gt=0, description="pair distance of the sections, m")
+    # step 2: semi-rigid solve over every slice
+    semirigid_iterations: int = Field(10, ge=0, description="outer iterations (re-pairing)")
+    semirigid_voxel: float = Field(0.1, gt=0, description="voxel of each slice's points, m")
+    semirigid_match_distance: float = Field(0.1, gt=0, description="pair distance, m")
+    smooth_translation: float = Field(
+        0.01, gt=0, description="σ of the correction's random walk between slices, m/√s"
+    )
+    smooth_rotation_deg: float = Field(
+        0.3, gt=0, description="σ of the correction's rotation random walk, deg/√s"
+    )
+    prior_translation: float = Field(
+        0.05, ge=0, description="σ holding each rig position near the input trajectory, m (0: off)"
+    )
+    normal_neighbours: int = Field(10, ge=3, description="neighbours of a normal estimate")
+    min_planarity: float = Field(0.95, ge=0, le=1, description="flatness needed at a pair's target")
+    robust_kernel: Literal["none", "huber", "cauchy"] = Field(
+        "cauchy", description="M-estimator of the pair residuals"
+    )
+    robust_c: float = Field(1.5, gt=0, description="kernel constant, in robust σ")
+    min_sigma: float = Field(0.003, gt=0, description="lower bound of the residual σ, m")
+    # ground constraint
+    ground: bool = Field(True, description="link every slice to a horizontal floor plane")
+    ground_radius: float = Field(3.0, gt=0, description="floor points within this of the rig, m")
+    ground_below: float = Field(0.5, ge=0, description="floor points at least this far below, m")
+    floor_height: float | None = Field(
+        None, description="map z of the floor; null: estimated and refined with the poses"
+    )
+    # convergence and resources
+    tolerance_m: float = Field(2e-4, gt=0, description="stop when no pose moves more, m")
+    tolerance_deg: float = Field(0.005, gt=0, description="… and no pose turns more, deg")
+    workers: int = Field(-1, description="k-d tree query threads (-1: all cores)")
+    figure_points: int = Field(400_000, ge=1000, description="points drawn in the PNG previews")

@@ -1,0 +1,143 @@
+"""Navigation maps from a 3D cloud: obstacles in the robot's height band over the floor.
+
+A cell (``resolution`` m) is
+
+- *occupied* when at least ``min_points`` points lie in the band
+  ``(floor + step_height, floor + robot_height]`` above the cell's floor — something the robot
+  can neither drive over (higher than a step) nor pass under (lower than its height);
+- *free* when it holds floor points (within ``floor_tolerance`` of its floor) and no obstacle,
+  or (with sensor origins given) when rays to band/floor points cross it in the plane;
+- *unknown* otherwise.
+
+The floor of a cell is the lowest point of the cells in a sliding window (``floor_window``
+cells square) when that lies within ``max_floor_step`` of the global floor estimate, else
+the global floor: a sliding-window floor grid, as in floor/ceiling height maps. So the area
+under a table whose top is above the robot's height stays navigable, a table top below it is an
+obstacle, and a ceiling never enters the band. The global floor height is the densest 2 cm bin
+of the per-cell minimum heights (the floor dominates the lowest points of an indoor survey).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from lasermap_cli.maps.raycast import segment_cells_batched
+
+__all__ = ["NavigationMap", "estimate_floor_height", "navigation_map"]
+
+F64 = NDArray[np.float64]
+UNKNOWN, FREE, OCCUPIED = -1, 0, 100
+
+
+@dataclass(frozen=True)
+class NavigationMap:
+    """(H, W) int8 states (−1/0/100, row 0 = lowest y), lower-left corner ``origin`` (x, y),
+    and the per-cell floor height (NaN where none was seen) and obstacle point counts."""
+
+    data: NDArray[np.int8]
+    resolution: float
+    origin: tuple[float, float]
+    floor_height: float
+    cell_floor: F64
+    obstacle_points: NDArray[np.int64]
+
+
+def _cell_index(
+    xy: F64, resolution: float, bounds: tuple[float, float, float, float] | None, margin: float
+) -> tuple[NDArray[np.int64], NDArray[np.int64], F64, int, int]:
+    if bounds is None:
+        lo = xy.min(axis=0) - margin
+        hi = xy.max(axis=0) + margin
+    else:
+        lo, hi = np.array(bounds[:2], float), np.array(bounds[2:], float)
+    origin = np.floor(lo / resolution) * resolution
+    w, h = (np.ceil((hi - origin) / resolution).astype(np.int64) + 1).tolist()
+    ij = np.floor((xy - origin) / resolution).astype(np.int64)
+    return ij[:, 0], ij[:, 1], origin, int(w), int(h)
+
+
+def estimate_floor_height(xyz: F64, *, resolution: float = 0.25, bin_size: float = 0.02) -> float:
+    """Floor height: the densest ``bin_size`` bin of per-cell (``resolution``) minimum z."""
+    if len(xyz) == 0:
+        return 0.0
+    ij = np.floor(xyz[:, :2] / resolution).astype(np.int64)
+    ij -= ij.min(axis=0)
+    key = ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1]
+    order = np.argsort(key, kind="stable")
+    key_sorted = key[order]
+    starts = np.flatnonzero(np.r_[True, key_sorted[1:] != key_sorted[:-1]])
+    minima = np.minimum.reduceat(xyz[order, 2], starts)
+    lo = float(minima.min())
+    bins = np.floor((minima - lo) / bin_size).astype(np.int64)
+    counts = np.bincount(bins)
+    best = int(np.argmax(counts))
+    in_bin = minima[bins == best]
+    return float(np.median(in_bin))
+
+
+def navigation_map(
+    xyz: F64,
+    *,
+    resolution: float = 0.05,
+    robot_height: float = 1.0,
+    step_height: float = 0.1,
+    floor_height: float | None = None,
+    floor_tolerance: float = 0.05,
+    max_floor_step: float = 0.15,
+    floor_window: int = 5,
+    min_points: int = 2,
+    origins: F64 | None = None,
+    bounds: tuple[float, float, float, float] | None = None,
+    margin: float = 0.5,
+) -> NavigationMap:
+    """Navigation map of the cloud ``xyz`` (map frame, z up); see the module docstring.
+
+    ``origins`` (optional, (N, 3), the sensor position of every point) adds free space along
+    the rays projected into the plane, up to the cell before the point's own cell, for points in
+    the band or on the floor.
+    """
+    from scipy.ndimage import minimum_filter
+
+    xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
+    floor = estimate_floor_height(xyz) if floor_height is None else float(floor_height)
+    ix, iy, origin, w, h = _cell_index(xyz[:, :2], resolution, bounds, margin)
+    inside = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
+    flat = iy * w + ix
+    z = xyz[:, 2]
+    # per-cell lowest point near the floor, then the sliding-window minimum
+    near = inside & (z <= floor + max_floor_step) & (z >= floor - max_floor_step)
+    cell_min = np.full(w * h, np.inf)
+    np.minimum.at(cell_min, flat[near], z[near])
+    window = minimum_filter(cell_min.reshape(h, w), size=max(int(floor_window), 1), mode="nearest")
+    local_floor = np.where(np.isfinite(window), window, floor).reshape(-1)
+    point_floor = local_floor[np.where(inside, flat, 0)]
+    rel = z - point_floor
+    band = inside & (rel > step_height) & (rel <= robot_height)
+    on_floor = inside & (np.abs(z - point_floor) <= floor_tolerance)
+    obstacle = np.bincount(flat[band], minlength=w * h)
+    floor_count = np.bincount(flat[on_floor], minlength=w * h)
+    data = np.full(w * h, UNKNOWN, np.int8)
+    data[floor_count > 0] = FREE
+    if origins is not None:
+        origins = np.asarray(origins, np.float64).reshape(-1, 3)
+        use = np.flatnonzero(band | on_floor)
+        g0 = (origins[use, :2] - origin) / resolution
+        g1 = (xyz[use, :2] - origin) / resolution
+        for _, _, cells, last in segment_cells_batched(g0, g1):
+            ok = ~last & (cells[:, 0] >= 0) & (cells[:, 0] < w) & (cells[:, 1] >= 0)
+            ok &= cells[:, 1] < h
+            passed = np.unique(cells[ok, 1] * w + cells[ok, 0])
+            data[passed[data[passed] == UNKNOWN]] = FREE
+    data[obstacle >= max(int(min_points), 1)] = OCCUPIED
+    cell_floor = np.where(np.isfinite(cell_min), cell_min, np.nan).reshape(h, w)
+    return NavigationMap(
+        data=data.reshape(h, w),
+        resolution=float(resolution),
+        origin=(float(origin[0]), float(origin[1])),
+        floor_height=floor,
+        cell_floor=cell_floor,
+        obstacle_points=obstacle.reshape(h, w),
+    )

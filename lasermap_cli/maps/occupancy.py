@@ -1,0 +1,251 @@
+"""Hit/miss occupancy grids from the 2D profiler and a trajectory (planar projection).
+
+Every beam is ray-cast through the grid with the exact cell traversal of
+`lasermap_cli.maps.raycast` (Amanatides & Woo 1987): the cells it passes are *misses*, the
+cell of its end point a *hit*. A cell's occupancy is ``p = hits / (hits + misses)``; three
+states: unknown (no observation), occupied (``p > occupied_threshold``), free (otherwise),
+with the noise fringe of surfaces left unknown (`occupancy_states`, ``sharpen``).
+
+Ranges follow REP 117: a finite range inside [range_min, range_max) is a return; ``+inf`` (and
+a finite range at or beyond ``range_max``) means nothing within range, so the beam is free up to
+``range_max`` when ``no_return_free`` is set; NaN and ``-inf`` are ignored.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from lasermap_cli.geometry.trajectory import Trajectory
+from lasermap_cli.io.records import LaserScan
+from lasermap_cli.maps.raycast import segment_cells_batched
+
+__all__ = [
+    "HitMissGrid",
+    "count_hits_misses",
+    "occupancy_states",
+    "profiler_occupancy",
+    "profiler_rays",
+]
+
+F64 = NDArray[np.float64]
+UNKNOWN, FREE, OCCUPIED = -1, 0, 100
+
+
+@dataclass(frozen=True)
+class HitMissGrid:
+    """Hit and miss counts on an (H, W) grid; row 0 is the lowest y (ROS order).
+
+    ``origin`` is the xy of the lower-left corner of cell (0, 0) in metres; ``hit_sum`` the
+    per-cell sum of the hit end points (relative to ``origin``) for sub-cell surface estimates.
+    """
+
+    hits: NDArray[np.int64]
+    misses: NDArray[np.int64]
+    resolution: float
+    origin: tuple[float, float]
+    hit_sum: F64 | None = None  # (H, W, 2) sum of hit positions relative to origin, m
+
+    @property
+    def probability(self) -> F64:
+        """hits / (hits + misses); NaN where never observed."""
+        total = self.hits + self.misses
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(total > 0, self.hits / np.maximum(total, 1), np.nan)
+
+
+def profiler_rays(
+    scans: Sequence[LaserScan],
+    trajectory: Trajectory,
+    T_base_profiler: F64,
+    *,
+    no_return_free: bool = True,
+    max_range: float | None = None,
+    time_offset: float = 0.0,
+) -> tuple[F64, F64, NDArray[np.bool_]]:
+    """Planar beams of ``scans``: (M, 2) sensor xy, (M, 2) end xy and (M,) hit flags, in map.
+
+    Every beam uses the pose ``T_map_base`` interpolated at its own time (stamp + i ·
+    time_increment + ``time_offset``) composed with ``T_base_profiler``; beams outside the
+    trajectory's time span are dropped. ``max_range`` clips rays (hits beyond it become free
+    rays of that length).
+    """
+    starts: list[F64] = []
+    ends: list[F64] = []
+    hits: list[NDArray[np.bool_]] = []
+    batch: list[LaserScan] = []
+
+    def flush() -> None:
+        if not batch:
+            return
+        times = np.concatenate([s.beam_times for s in batch]) + time_offset
+        angles = np.concatenate([s.angles for s in batch])
+        ranges = np.concatenate([np.asarray(s.ranges, np.float64) for s in batch])
+        rmin = np.concatenate([np.full(len(s.ranges), s.range_min) for s in batch])
+        rmax = np.concatenate([np.full(len(s.ranges), s.range_max) for s in batch])
+        batch.clear()
+        with np.errstate(invalid="ignore"):
+            ret = np.isfinite(ranges) & (ranges >= rmin) & (ranges < rmax)
+            none = (ranges == np.inf) | (np.isfinite(ranges) & (ranges >= rmax))
+        use = ret | (none & no_return_free)
+        use &= (times >= trajectory.start) & (times <= trajectory.end)
+        if not use.any():
+            return
+        length = np.where(ret, ranges, rmax)[use]
+        hit = ret[use]
+        if max_range is not None:
+            hit &= length <= max_range
+            length = np.minimum(length, max_range)
+        T_map_base = trajectory.interpolate_matrices(times[use])
+        T = T_map_base @ T_base_profiler
+        a = angles[use]
+        local = np.column_stack([length * np.cos(a), length * np.sin(a), np.zeros(len(a))])
+        end = np.einsum("nij,nj->ni", T[:, :3, :3], local) + T[:, :3, 3]
+        starts.append(T[:, :2, 3].copy())
+        ends.append(end[:, :2])
+        hits.append(hit)
+
+    beams = 0
+    for scan in scans:
+        batch.append(scan)
+        beams += len(scan.ranges)
+        if beams >= 200_000:
+            flush()
+            beams = 0
+    flush()
+    if not starts:
+        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, bool)
+    return np.concatenate(starts), np.concatenate(ends), np.concatenate(hits)
+
+
+def count_hits_misses(
+    starts: F64,
+    ends: F64,
+    hit: NDArray[np.bool_],
+    *,
+    resolution: float,
+    bounds: tuple[float, float, float, float] | None = None,
+    margin: float = 0.5,
+    progress: Callable[[int], None] | None = None,
+) -> HitMissGrid:
+    """Ray-cast (M, 2) segments ``starts → ends`` and count hits (end cells of ``hit`` rays) and
+    misses (every other cell passed) per cell of a grid of ``resolution`` m.
+
+    ``bounds`` = (xmin, ymin, xmax, ymax) fixes the grid; by default it covers all segments plus
+    ``margin``. Parts of rays outside the grid are ignored. ``progress`` gets rays done.
+    """
+    starts = np.asarray(starts, np.float64).reshape(-1, 2)
+    ends = np.asarray(ends, np.float64).reshape(-1, 2)
+    if bounds is None:
+        if len(starts):
+            lo = np.minimum(starts.min(axis=0), ends.min(axis=0)) - margin
+            hi = np.maximum(starts.max(axis=0), ends.max(axis=0)) + margin
+        else:
+            lo, hi = np.zeros(2), np.full(2, resolution)
+    else:
+        lo, hi = np.array(bounds[:2], float), np.array(bounds[2:], float)
+    origin = np.floor(lo / resolution) * resolution
+    width, height = (np.ceil((hi - origin) / resolution).astype(np.int64) + 1).tolist()
+    cells_n = width * height
+    hits = np.zeros(cells_n, np.int64)
+    misses = np.zeros(cells_n, np.int64)
+    sum_x = np.zeros(cells_n)
+    sum_y = np.zeros(cells_n)
+    g0 = (starts - origin) / resolution
+    g1 = (ends - origin) / resolution
+    for offset, seg, cells, last in segment_cells_batched(g0, g1):
+        inside = (cells[:, 0] >= 0) & (cells[:, 0] < width) & (cells[:, 1] >= 0)
+        inside &= cells[:, 1] < height
+        flat = cells[:, 1] * width + cells[:, 0]
+        is_hit = last & hit[offset + seg]
+        take = is_hit & inside
+        hits += np.bincount(flat[take], minlength=cells_n)
+        ends_local = ends[offset + seg[take]] - origin
+        sum_x += np.bincount(flat[take], ends_local[:, 0], minlength=cells_n)
+        sum_y += np.bincount(flat[take], ends_local[:, 1], minlength=cells_n)
+        misses += np.bincount(flat[~is_hit & inside], minlength=cells_n)
+        if progress is not None and len(seg):
+            progress(int(seg[-1]) + 1)
+    return HitMissGrid(
+        hits.reshape(height, width),
+        misses.reshape(height, width),
+        float(resolution),
+        (float(origin[0]), float(origin[1])),
+        np.stack([sum_x.reshape(height, width), sum_y.reshape(height, width)], axis=-1),
+    )
+
+
+def occupancy_states(
+    counts: HitMissGrid,
+    *,
+    occupied_threshold: float = 0.4,
+    min_observations: int = 1,
+    sharpen: bool = True,
+) -> NDArray[np.int8]:
+    """(H, W) int8: −1 unknown (fewer than ``min_observations``), 100 where
+    ``p > occupied_threshold`` and there is at least one hit, else 0 (free).
+
+    Range noise spreads the hits of a surface over the cell holding it and its neighbours (at
+    5 cm cells and 1 cm noise, a wall near a cell boundary occupies two cells). With ``sharpen``
+    (needs ``counts.hit_sum``), an occupied cell is kept only when the centroid of the hits in
+    its 3×3 neighbourhood — the local surface, its noise averaged over all those hits — lies in
+    the cell; the others (the noise fringe) become unknown.
+    """
+    total = counts.hits + counts.misses
+    p = counts.probability
+    data = np.full(total.shape, UNKNOWN, np.int8)
+    seen = total >= max(min_observations, 1)
+    data[seen] = FREE
+    with np.errstate(invalid="ignore"):
+        occupied = seen & (counts.hits > 0) & (p > occupied_threshold)
+    data[occupied] = OCCUPIED
+    if sharpen and counts.hit_sum is not None:
+        from scipy.ndimage import uniform_filter
+
+        def box(a: F64) -> F64:
+            return np.asarray(uniform_filter(a, size=3, mode="constant"), np.float64) * 9.0
+
+        n = box(counts.hits.astype(np.float64))
+        rows, cols = np.nonzero(occupied)
+        cx = box(counts.hit_sum[..., 0])[rows, cols] / n[rows, cols] / counts.resolution
+        cy = box(counts.hit_sum[..., 1])[rows, cols] / n[rows, cols] / counts.resolution
+        fringe = (np.floor(cx) != cols) | (np.floor(cy) != rows)
+        data[rows[fringe], cols[fringe]] = UNKNOWN
+    return data
+
+
+def profiler_occupancy(
+    scans: Sequence[LaserScan],
+    trajectory: Trajectory,
+    T_base_profiler: F64,
+    *,
+    resolution: float = 0.05,
+    occupied_threshold: float = 0.4,
+    min_observations: int = 1,
+    sharpen: bool = True,
+    no_return_free: bool = True,
+    max_range: float | None = None,
+    bounds: tuple[float, float, float, float] | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[NDArray[np.int8], HitMissGrid]:
+    """Occupancy grid of the profiler along ``trajectory`` (``T_map_base``): states and counts.
+
+    The states use ``p = hits/(hits+misses) > occupied_threshold`` (see `occupancy_states`);
+    wrap them as ``OccupancyGrid(states, counts.resolution, (*counts.origin, 0.0))``.
+    """
+    starts, ends, hit = profiler_rays(
+        scans, trajectory, T_base_profiler, no_return_free=no_return_free, max_range=max_range
+    )
+    counts = count_hits_misses(
+        starts, ends, hit, resolution=resolution, bounds=bounds, progress=progress
+    )
+    states = occupancy_states(
+        counts,
+        occupied_threshold=occupied_threshold,
+        min_observations=min_observations,
+        sharpen=sharpen,
+    )
+    return states, counts

@@ -1,0 +1,128 @@
+"""Exact traversal of grid cells by many line segments at once, in 2D or 3D.
+
+Amanatides & Woo (1987), "A fast voxel traversal algorithm for ray tracing", visit the cells a
+segment crosses in the order of the parameters ``t`` at which it crosses the grid lines
+``x = k`` (``tMaxX`` / ``tDeltaX``) and ``y = k`` (and ``z = k``). Here the same sequence is
+built for all segments together without a loop per cell: every crossing parameter of every
+segment is enumerated (one arithmetic progression per axis), the crossings are sorted per
+segment, and the cell between two consecutive crossings is the cell of their midpoint. The
+result is exactly the set of cells the segment passes through (cell units: the grid line
+``k`` lies at coordinate ``k``; cell ``i`` spans ``[i, i+1)``), except for measure-zero
+cases: a corner touched within ~1e-10 of a cell is skipped, and a segment that starts exactly
+on a grid line and moves towards lower coordinates starts in the lower cell.
+
+Cost is linear in the number of visited cells (≈ 9 M cells/s on one core in batches of 1 M).
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterator
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["segment_cells", "segment_cells_batched"]
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+
+
+_MAX_SEGMENTS = 1 << 20  # segments per sort: keeps ``segment + t/2`` exact to ~1e-9 in t
+
+
+def segment_cells(starts: F64, ends: F64) -> tuple[I64, I64, NDArray[np.bool_]]:
+    """Cells crossed by the segments ``starts[i] → ends[i]`` ((M, D) in cell units, D = 2 or 3).
+
+    Returns ``(segment, cells, last)``: for every visited cell the segment index, the (K, D)
+    integer cell and whether it is the segment's final cell (the one holding ``ends[i]``).
+    Cells come in traversal order per segment, segments in index order.
+    """
+    g0 = np.asarray(starts, np.float64)
+    g1 = np.asarray(ends, np.float64)
+    m, dims = g0.shape
+    if m > _MAX_SEGMENTS:
+        parts = [
+            segment_cells(g0[a : a + _MAX_SEGMENTS], g1[a : a + _MAX_SEGMENTS])
+            for a in range(0, m, _MAX_SEGMENTS)
+        ]
+        offsets = np.arange(0, m, _MAX_SEGMENTS)
+        return (
+            np.concatenate([p[0] + o for p, o in zip(parts, offsets, strict=True)]),
+            np.concatenate([p[1] for p in parts]),
+            np.concatenate([p[2] for p in parts]),
+        )
+    if m == 0:
+        return np.zeros(0, np.int64), np.zeros((0, dims), np.int64), np.zeros(0, bool)
+    delta = g1 - g0
+    with np.errstate(divide="ignore"):
+        inv = 1.0 / delta
+    # one sort key per crossing: segment + t/2 with t in [0, 1] (t = 0 start, t = 1 end)
+    index = np.arange(m, dtype=np.float64)
+    keys = [index, index + 0.5]
+    for axis in range(dims):
+        a0 = g0[:, axis]
+        lo = np.minimum(a0, g1[:, axis])
+        hi = np.maximum(a0, g1[:, axis])
+        first = np.floor(lo) + 1.0  # grid lines strictly inside (lo, hi)
+        count = np.maximum(np.ceil(hi) - first, 0).astype(np.int64)
+        total = int(count.sum())
+        if total == 0:
+            continue
+        has = count > 0
+        half_inv = np.where(has, 0.5 * inv[:, axis], 0.0)
+        base = np.where(has, index + (first - a0) * half_inv, 0.0)
+        start = (np.cumsum(count) - count).astype(np.float64)
+        step = np.arange(total, dtype=np.float64) - np.repeat(start, count)
+        keys.append(np.repeat(base, count) + step * np.repeat(half_inv, count))
+    key = np.sort(np.concatenate(keys))
+    seg_all = key.astype(np.int64)
+    t_all = 2.0 * (key - seg_all)
+    change = np.empty(len(key), bool)
+    change[0] = True
+    change[1:] = seg_all[1:] != seg_all[:-1]
+    t_all[change] = 0.0  # guard: a start that rounded into its neighbour
+    nxt = np.empty_like(t_all)
+    nxt[:-1] = t_all[1:]
+    nxt[-1] = 2.0
+    same = np.empty(len(key), bool)
+    same[:-1] = ~change[1:]
+    same[-1] = False
+    i = np.flatnonzero(same & (nxt - t_all > 1e-12))
+    seg = seg_all[i]
+    mid = 0.5 * (t_all[i] + nxt[i])
+    cells = np.empty((len(i), dims), np.int64)
+    for axis in range(dims):
+        cells[:, axis] = np.floor(g0[:, axis][seg] + delta[:, axis][seg] * mid)
+    last = nxt[i] >= 1.0
+    # an end exactly on a grid line lies in the next cell (cells are half-open)
+    end_cells = np.floor(g1[seg[last]]).astype(np.int64)
+    moved = np.any(end_cells != cells[last], axis=1)
+    if moved.any():
+        where = np.flatnonzero(last)[moved]
+        last[where] = False
+        seg = np.concatenate([seg, seg[where]])
+        cells = np.concatenate([cells, end_cells[moved]])
+        last = np.concatenate([last, np.ones(len(where), bool)])
+        order = np.argsort(seg, kind="stable")
+        seg, cells, last = seg[order], cells[order], last[order]
+    return seg, cells, last
+
+
+def segment_cells_batched(
+    starts: F64, ends: F64, *, max_cells: int = 1_000_000
+) -> Iterator[tuple[int, I64, I64, NDArray[np.bool_]]]:
+    """`segment_cells` over batches of segments holding about ``max_cells`` cells each.
+
+    Yields ``(offset, segment, cells, last)`` with ``segment`` relative to ``offset``.
+    """
+    starts = np.asarray(starts, np.float64)
+    ends = np.asarray(ends, np.float64)
+    if len(starts) == 0:
+        return
+    lengths = np.abs(ends - starts).sum(axis=1) + 1.0 + starts.shape[1]
+    bounds = np.searchsorted(np.cumsum(lengths), np.arange(max_cells, lengths.sum(), max_cells))
+    edges = np.unique(np.concatenate([[0], bounds, [len(starts)]]))
+    for a, b in itertools.pairwise(edges):
+        seg, cells, last = segment_cells(starts[a:b], ends[a:b])
+        yield int(a), seg, cells, last

@@ -1,0 +1,87 @@
+"""Slice poses as arrays: interpolation of points between poses and small-twist updates.
+
+Every pose is ``T_map_base`` at a node time, held as rotations ``R`` (N, 3, 3) and translations
+``t`` (N, 3) in a *centred* map frame (the survey centre subtracted) so that rotations of the
+linearised updates act about a point near the data (conditioning of ``H = [I | −[u]×]``).
+
+An update is a twist ``ξ = (δt, ω)`` per pose applied on the left in the map frame:
+``R ← Exp(ω) R``, ``t ← Exp(ω) t + δt``; a map point ``u`` moves to ``u + δt + ω × u``
+(Borrmann et al. 2008, the linearisation behind ``H``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+__all__ = [
+    "apply_twists",
+    "correction_steps",
+    "interpolate_points",
+    "rotate_by_rotvec",
+]
+
+F64 = NDArray[np.float64]
+
+
+def rotate_by_rotvec(rotvec: F64, vectors: F64) -> F64:
+    """Rotate each row of ``vectors`` by the matching rotation vector (Rodrigues' formula)."""
+    angle = np.linalg.norm(rotvec, axis=1)
+    small = angle < 1e-12
+    safe = np.where(small, 1.0, angle)
+    axis = rotvec / safe[:, None]
+    cos = np.cos(angle)[:, None]
+    sin = np.sin(angle)[:, None]
+    cross = np.cross(axis, vectors)
+    dot = np.einsum("ij,ij->i", axis, vectors)[:, None]
+    out = vectors * cos + cross * sin + axis * dot * (1.0 - cos)
+    out[small] = vectors[small] + np.cross(rotvec[small], vectors[small])
+    return out
+
+
+def _interval(node_times: F64, times: F64) -> tuple[NDArray[np.intp], F64]:
+    n = len(node_times)
+    if n == 1:
+        return np.zeros(len(times), np.intp), np.zeros(len(times))
+    i = np.clip(np.searchsorted(node_times, times, side="right") - 1, 0, n - 2)
+    alpha = (times - node_times[i]) / (node_times[i + 1] - node_times[i])
+    return i, np.clip(alpha, 0.0, 1.0)
+
+
+def interpolate_points(
+    node_times: F64, R: F64, t: F64, times: F64, points_base: F64, *, chunk: int = 2_000_000
+) -> F64:
+    """Map points ``T_map_base(time) · p_base``, the pose interpolated between the two nodes
+    around each point's own time (Slerp + linear; clamped outside the node times)."""
+    out = np.empty_like(points_base, dtype=np.float64)
+    if len(R) > 1:
+        steps = Rotation.from_matrix(np.einsum("nji,njk->nik", R[:-1], R[1:])).as_rotvec()
+    else:
+        steps = np.zeros((1, 3))
+    for lo in range(0, len(times), chunk):
+        hi = min(lo + chunk, len(times))
+        i, alpha = _interval(node_times, times[lo:hi])
+        if len(R) > 1:
+            local = rotate_by_rotvec(steps[i] * alpha[:, None], points_base[lo:hi])
+            origin = t[i] + alpha[:, None] * (t[np.minimum(i + 1, len(t) - 1)] - t[i])
+        else:
+            local = points_base[lo:hi]
+            origin = np.repeat(t[:1], hi - lo, axis=0)
+        out[lo:hi] = np.einsum("nij,nj->ni", R[i], local) + origin
+    return out
+
+
+def apply_twists(R: F64, t: F64, xi: F64) -> tuple[F64, F64]:
+    """Poses after the left update ``Exp(ξ)`` (``ξ = (δt, ω)``, (N, 6)) in the centred map frame."""
+    dR = Rotation.from_rotvec(xi[:, 3:]).as_matrix()
+    return np.einsum("nij,njk->nik", dR, R), np.einsum("nij,nj->ni", dR, t) + xi[:, :3]
+
+
+def correction_steps(R: F64, t: F64) -> F64:
+    """``d_i = Log(C_i⁻¹ C_{i+1})`` of consecutive corrections ``C = (R, t)``, (N−1, 6) as
+    (translation, rotation vector): zero where consecutive slices keep their original relative
+    motion (the correction is the same for both)."""
+    RD = np.einsum("nji,njk->nik", R[:-1], R[1:])
+    tD = np.einsum("nji,nj->ni", R[:-1], t[1:] - t[:-1])
+    return np.concatenate([tD, Rotation.from_matrix(RD).as_rotvec()], axis=1)

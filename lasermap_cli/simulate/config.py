@@ -1,0 +1,115 @@
+"""Parameters of a simulated survey and the named presets (``tiny``, ``sample``, ``paper``)."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import Field
+
+from lasermap_cli.config.base import StageConfig, validate
+from lasermap_cli.errors import ConfigError
+
+__all__ = ["PRESETS", "SurveyConfig", "preset_config"]
+
+
+class SurveyConfig(StageConfig):
+    """Everything that defines a simulated survey; the same config and seed give identical data."""
+
+    seed: int = Field(0, description="seed of every random choice (gait phases, noise, guess)")
+    duration: float = Field(40.0, gt=0, description="survey length in seconds (standing + walking)")
+    start_time: float = Field(1_700_000_000.0, description="log time of the first pose, seconds")
+    variant: Literal["rotating", "actuated"] = Field(
+        "rotating", description="3D sensor: self-rotating scanner or a 2D lidar on a motor"
+    )
+    people: int = Field(2, ge=0, le=20, description="people walking through the scene")
+
+    # motion of the carrier
+    route: Literal["auto", "atrium", "east", "tour"] = Field(
+        "auto", description="walk: a lap of the atrium, the east loop, the full tour, or auto"
+    )
+    trajectory_rate: float = Field(400.0, ge=200.0, description="ground-truth pose rate, Hz")
+    walk_speed: float = Field(1.2, gt=0.3, lt=2.5, description="nominal walking speed, m/s")
+    stand_time: float = Field(1.0, ge=0.0, description="standing still at start and end, s")
+    base_height: float = Field(1.3, description="height of base_link above the floor, m")
+    step_frequency: float = Field(1.9, gt=0, description="steps per second (vertical bob), Hz")
+    bob_amplitude: float = Field(0.0125, ge=0, description="vertical bob, half peak-to-peak, m")
+    roll_amplitude_deg: float = Field(1.5, ge=0, description="roll sway at stride frequency, deg")
+    pitch_amplitude_deg: float = Field(1.0, ge=0, description="pitch nod at step frequency, deg")
+    yaw_amplitude_deg: float = Field(1.5, ge=0, description="yaw wobble at stride frequency, deg")
+    lateral_amplitude: float = Field(0.015, ge=0, description="sideways sway, m")
+
+    # horizontal 2D profiler (SICK LMS100-like)
+    profiler_rate: float = Field(25.0, gt=0, le=50, description="scans per second")
+    profiler_beams: int = Field(541, ge=3, description="beams per scan over the field of view")
+    profiler_fov_deg: float = Field(270.0, gt=0, le=360, description="field of view, deg")
+    profiler_range_max: float = Field(20.0, gt=0, description="maximum range, m")
+    profiler_noise: float = Field(0.01, ge=0, description="range noise sigma, m")
+
+    # self-rotating 3D scanner (Riegl VZ-400-like, line scans on an oscillating head)
+    scanner_slice_rate: float = Field(100.0, gt=0, description="vertical line scans per second")
+    scanner_beams: int = Field(760, ge=2, description="beams per line over the elevation range")
+    scanner_elevation_min_deg: float = Field(-40.0, description="lowest beam elevation, deg")
+    scanner_elevation_max_deg: float = Field(60.0, description="highest beam elevation, deg")
+    scanner_period: float = Field(
+        6.0, gt=0, description="head oscillation period (there and back), s"
+    )
+    scanner_sweep_deg: float = Field(260.0, gt=0, le=360, description="azimuth range covered, deg")
+    scanner_range_max: float = Field(100.0, gt=0, description="maximum range, m")
+    scanner_noise: float = Field(0.005, ge=0, description="range noise sigma, m")
+
+    # actuated 2D lidar (variant "actuated": a Hokuyo-like scanner spun about its x axis)
+    actuated_rate: float = Field(40.0, gt=0, description="line scans per second")
+    actuated_beams: int = Field(1081, ge=3, description="beams per line")
+    actuated_fov_deg: float = Field(270.0, gt=0, le=360, description="field of view, deg")
+    actuated_spin_hz: float = Field(0.5, gt=0, description="motor revolutions per second")
+    actuated_joint_rate: float = Field(100.0, gt=0, description="JointState messages per second")
+    actuated_range_max: float = Field(30.0, gt=0, description="maximum range, m")
+    actuated_noise: float = Field(0.01, ge=0, description="range noise sigma, m")
+
+    # imperfections
+    dropout: float = Field(0.01, ge=0, lt=1, description="fraction of returns randomly missing")
+    outliers: float = Field(0.001, ge=0, lt=1, description="fraction of spurious short returns")
+    guess_rotation_deg: float = Field(3.0, ge=0, description="max rotation error of /tf_static")
+    guess_translation_m: float = Field(
+        0.05, ge=0, description="max translation error of /tf_static"
+    )
+
+    # ground truth occupancy
+    occupancy_resolution: float = Field(0.05, gt=0, description="gt_occupancy cell size, m")
+    occupancy_scan_step: int = Field(1, ge=1, description="use every n-th profiler scan for it")
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # fast tests: 14 s (a lap of the atrium), full profiler, a light scanner
+    "tiny": {
+        "duration": 14.0,
+        "people": 1,
+        "scanner_slice_rate": 50.0,
+        "scanner_beams": 100,
+    },
+    # the committed sample: 40 s, full profiler, 50 lines/s × 150 points
+    "sample": {
+        "duration": 40.0,
+        "people": 2,
+        "scanner_slice_rate": 50.0,
+        "scanner_beams": 152,
+    },
+    # the reference size of the paper: 185 s, ≈19,350 lines of ≈750 points
+    "paper": {
+        "duration": 185.0,
+        "route": "tour",
+        "people": 4,
+        "scanner_slice_rate": 104.6,
+        "scanner_beams": 760,
+        "occupancy_scan_step": 2,
+    },
+}
+
+
+def preset_config(name: str = "sample", **overrides: Any) -> SurveyConfig:
+    """The named preset with ``overrides`` (None values ignored) applied, validated."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown simulation preset '{name}' (known: {', '.join(PRESETS)})")
+    data = dict(PRESETS[name])
+    data.update({k: v for k, v in overrides.items() if v is not None})
+    return validate(SurveyConfig, data, source=f"preset '{name}'")

@@ -1,0 +1,296 @@
+"""`simulate_survey`: scene + walk + sensors → a `SimulatedSurvey` held in memory.
+
+The world frame is the building moved so that the first ground-truth base_link pose has
+x = y = 0 and yaw = 0 (the floor stays at z = 0): a 2D map built in the ``map`` frame
+(origin at the first base_link pose) then lines up with gt_occupancy without alignment,
+up to the small roll/pitch of the carrier standing still.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from lasermap_cli.geometry.trajectory import Trajectory
+from lasermap_cli.io.grids import OccupancyGrid
+from lasermap_cli.io.records import JointStateSample, LaserScan, PointSlice
+from lasermap_cli.io.rig import Rig, SensorMount
+from lasermap_cli.simulate.config import SurveyConfig
+from lasermap_cli.simulate.motion import PeopleModel, carrier_trajectory
+from lasermap_cli.simulate.scene import Scene, building_floor
+from lasermap_cli.simulate.sensors import (
+    ActuatedModel,
+    Imperfections,
+    OccupancyCounter,
+    ProfilerModel,
+    ScannerModel,
+    simulate_actuated,
+    simulate_profiler,
+    simulate_scanner,
+)
+
+__all__ = [
+    "PROFILER_TOPIC",
+    "SCANNER_TOPIC",
+    "TILT_JOINT",
+    "TILT_TOPIC",
+    "SimulatedSurvey",
+    "perturb_mount",
+    "simulate_survey",
+    "true_rig",
+]
+
+PROFILER_TOPIC = "/profiler/scan"
+SCANNER_TOPIC = "/scanner/points"
+TILT_TOPIC = "/tilt/scan"
+JOINT_TOPIC = "/joint_states"
+TILT_JOINT = "tilt_joint"
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SimulatedSurvey:
+    """A simulated survey in memory: data as the decoders would give it, plus ground truth."""
+
+    config: SurveyConfig
+    gt_trajectory: Trajectory
+    gt_rig: Rig
+    guess_rig: Rig
+    profiler_scans: list[LaserScan]
+    scanner_slices: list[PointSlice]
+    joint_states: list[JointStateSample]
+    scene: Scene
+    gt_occupancy: OccupancyGrid
+    actuated_scans: list[LaserScan] = field(default_factory=list)  # variant "actuated" only
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+def true_rig(variant: str) -> Rig:
+    """The rig as built: profiler level in front of/above base_link, 3D sensor above it."""
+    profiler = SensorMount(
+        frame="profiler",
+        topic=PROFILER_TOPIC,
+        translation=(0.12, 0.0, 0.08),
+        rotation_rpy_deg=(0.0, 0.0, 0.0),
+    )
+    if variant == "actuated":
+        third = (
+            "actuated",
+            SensorMount(
+                frame="tilt_base",
+                topic=TILT_TOPIC,
+                translation=(0.05, 0.0, 0.32),
+                rotation_rpy_deg=(0.4, -0.6, 0.3),
+                extra={
+                    "laser_frame": "tilt_laser",
+                    "joint": TILT_JOINT,
+                    "joint_topic": JOINT_TOPIC,
+                    "joint_axis": [1.0, 0.0, 0.0],
+                },
+            ),
+        )
+    else:
+        third = (
+            "scanner",
+            SensorMount(
+                frame="scanner",
+                topic=SCANNER_TOPIC,
+                translation=(-0.04, 0.01, 0.35),
+                rotation_rpy_deg=(0.6, -1.1, 0.4),
+            ),
+        )
+    return Rig(base_frame="base_link", sensors={"profiler": profiler, third[0]: third[1]})
+
+
+def perturb_mount(
+    mount: SensorMount, max_rotation_deg: float, max_translation: float, rng: np.random.Generator
+) -> SensorMount:
+    """A wrong-but-close guess: rotation off by 50-100 % of the maximum about a random axis,
+    translation off by 40-100 % of the maximum in a random direction."""
+    T = mount.T_base_sensor.copy()
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    angle = math.radians(max_rotation_deg) * rng.uniform(0.5, 1.0)
+    shift = rng.normal(size=3)
+    shift *= max_translation * rng.uniform(0.4, 1.0) / np.linalg.norm(shift)
+    R = Rotation.from_rotvec(axis * angle) * Rotation.from_matrix(T[:3, :3])
+    T[:3, :3] = R.as_matrix()
+    T[:3, 3] = T[:3, 3] + shift
+    return mount.with_matrix(T)
+
+
+def _move_scene(scene: Scene, x0: float, y0: float, yaw0: float) -> Scene:
+    """Express the scene in the frame whose origin is (x0, y0) with heading yaw0."""
+    c, s = math.cos(yaw0), math.sin(yaw0)
+    R = np.array([[c, s], [-s, c]])  # world -> new
+
+    def move(p: F64) -> F64:
+        return (p - (x0, y0)) @ R.T
+
+    people = scene.people
+
+    def moved_people(times: F64) -> F64:
+        assert people is not None
+        return move(people(times))
+
+    return replace(
+        scene,
+        wall_a=move(scene.wall_a),
+        wall_b=move(scene.wall_b),
+        rect_center=move(scene.rect_center),
+        rect_yaw=scene.rect_yaw - yaw0,
+        cyl_center=move(scene.cyl_center),
+        people=None if people is None else moved_people,
+    )
+
+
+def simulate_survey(
+    config: SurveyConfig, *, progress: Callable[[int], None] | None = None
+) -> SimulatedSurvey:
+    """Simulate the survey ``config`` describes; ``progress`` advances by messages produced."""
+    seeds = np.random.SeedSequence(config.seed).spawn(6)
+    rng_motion, rng_people, rng_prof, rng_scan, rng_guess, rng_joint = (
+        np.random.default_rng(s) for s in seeds
+    )
+    traj_b, walk = carrier_trajectory(
+        duration=config.duration,
+        start_time=config.start_time,
+        rate=config.trajectory_rate,
+        walk_speed=config.walk_speed,
+        stand_time=config.stand_time,
+        base_height=config.base_height,
+        step_frequency=config.step_frequency,
+        bob_amplitude=config.bob_amplitude,
+        roll_amplitude_deg=config.roll_amplitude_deg,
+        pitch_amplitude_deg=config.pitch_amplitude_deg,
+        yaw_amplitude_deg=config.yaw_amplitude_deg,
+        lateral_amplitude=config.lateral_amplitude,
+        rng=rng_motion,
+        route=config.route,
+    )
+    # world frame: first pose at the origin, heading +x
+    x_axis = traj_b.rotations[0].apply([1.0, 0.0, 0.0])
+    yaw0 = math.atan2(x_axis[1], x_axis[0])
+    x0, y0 = float(traj_b.translations[0, 0]), float(traj_b.translations[0, 1])
+    undo = Rotation.from_euler("z", -yaw0)
+    xy = (traj_b.translations[:, :2] - (x0, y0)) @ np.array(
+        [[math.cos(yaw0), -math.sin(yaw0)], [math.sin(yaw0), math.cos(yaw0)]]
+    )
+    trajectory = Trajectory(
+        traj_b.times, undo * traj_b.rotations, np.column_stack([xy, traj_b.translations[:, 2]])
+    )
+    people = PeopleModel.random(config.people, config.start_time, rng_people)
+    scene = _move_scene(building_floor(people.centres if config.people > 0 else None), x0, y0, yaw0)
+
+    gt_rig = true_rig(config.variant)
+    third_role = "actuated" if config.variant == "actuated" else "scanner"
+    guess_rig = gt_rig.with_sensor(
+        third_role,
+        perturb_mount(
+            gt_rig.sensor(third_role),
+            config.guess_rotation_deg,
+            config.guess_translation_m,
+            rng_guess,
+        ),
+    )
+    imperfections = Imperfections(dropout=config.dropout, outliers=config.outliers)
+
+    verts, _ = scene.mesh(cylinder_segments=8)
+    lo = verts[:, :2].min(axis=0) - 1.0
+    hi = verts[:, :2].max(axis=0) + 1.0
+    occupancy = OccupancyCounter(lo, hi, config.occupancy_resolution)
+    profiler_model = ProfilerModel(
+        frame="profiler",
+        rate=config.profiler_rate,
+        beams=config.profiler_beams,
+        fov=math.radians(config.profiler_fov_deg),
+        range_min=0.05,
+        range_max=config.profiler_range_max,
+        noise=config.profiler_noise,
+    )
+    scans = simulate_profiler(
+        scene,
+        trajectory,
+        gt_rig.sensor("profiler").T_base_sensor,
+        profiler_model,
+        imperfections,
+        rng_prof,
+        occupancy=occupancy,
+        occupancy_step=config.occupancy_scan_step,
+        progress=progress,
+    )
+    slices: list[PointSlice] = []
+    joints: list[JointStateSample] = []
+    actuated: list[LaserScan] = []
+    if config.variant == "rotating":
+        scanner_model = ScannerModel(
+            frame="scanner",
+            slice_rate=config.scanner_slice_rate,
+            beams=config.scanner_beams,
+            elevation_min=math.radians(config.scanner_elevation_min_deg),
+            elevation_max=math.radians(config.scanner_elevation_max_deg),
+            period=config.scanner_period,
+            sweep=math.radians(config.scanner_sweep_deg),
+            range_max=config.scanner_range_max,
+            noise=config.scanner_noise,
+        )
+        slices = simulate_scanner(
+            scene,
+            trajectory,
+            gt_rig.sensor("scanner").T_base_sensor,
+            scanner_model,
+            imperfections,
+            rng_scan,
+            progress=progress,
+        )
+    else:
+        actuated_model = ActuatedModel(
+            frame="tilt_laser",
+            rate=config.actuated_rate,
+            beams=config.actuated_beams,
+            fov=math.radians(config.actuated_fov_deg),
+            spin_hz=config.actuated_spin_hz,
+            joint_rate=config.actuated_joint_rate,
+            joint=TILT_JOINT,
+            range_min=0.05,
+            range_max=config.actuated_range_max,
+            noise=config.actuated_noise,
+        )
+        actuated, joints = simulate_actuated(
+            scene,
+            trajectory,
+            gt_rig.sensor("actuated").T_base_sensor,
+            actuated_model,
+            imperfections,
+            rng_joint,
+            progress=progress,
+        )
+    summary: dict[str, Any] = {
+        "walk": walk,
+        "world_from_building": {"x": x0, "y": y0, "yaw_deg": math.degrees(yaw0)},
+        "profiler_scans": len(scans),
+        "scanner_slices": len(slices),
+        "scanner_points": int(sum(len(s) for s in slices)),
+        "actuated_scans": len(actuated),
+        "joint_states": len(joints),
+        "trajectory_poses": len(trajectory),
+    }
+    return SimulatedSurvey(
+        config=config,
+        gt_trajectory=trajectory,
+        gt_rig=gt_rig,
+        guess_rig=guess_rig,
+        profiler_scans=scans,
+        scanner_slices=slices,
+        joint_states=joints,
+        scene=scene,
+        gt_occupancy=occupancy.grid(),
+        actuated_scans=actuated,
+        summary=summary,
+    )

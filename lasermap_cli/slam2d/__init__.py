@@ -1,0 +1,25 @@
+"""2D SDF-SLAM of the horizontal profiler: TSD grid, ray-cast model, RANSAC + ICP, loop closure.
+
+    result = run_slam2d(scans, Slam2dParams(), initial_pose=profiler_start_pose(T_base_profiler))
+    trajectory = base_trajectory(result.times, result.poses, T_base_profiler)
+
+`run_slam2d` takes any iterable of `LaserScan` (no log reading inside); see `slam` for the steps.
+"""
+
+from __future__ import annotations
+
+from lasermap_cli.slam2d.slam import LoopClosure, ScanStatus, Slam2dParams, Slam2dResult, run_slam2d
+from lasermap_cli.slam2d.trajectory import base_trajectory, planar_poses, profiler_start_pose
+from lasermap_cli.slam2d.tsd_grid import TsdGrid
+
+__all__ = [
+    "LoopClosure",
+    "ScanStatus",
+    "Slam2dParams",
+    "Slam2dResult",
+    "TsdGrid",
+    "base_trajectory",
+    "planar_poses",
+    "profiler_start_pose",
+    "run_slam2d",
+]

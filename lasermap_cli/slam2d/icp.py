@@ -1,0 +1,279 @@
+"""Point-to-line ICP in 2D against a ray-cast model scan, with degeneracy handling.
+
+Point-to-line (Censi 2008, PL-ICP; Chen & Medioni 1992) rather than point-to-point: the residual
+is the distance of a scene point to the tangent line of its model correspondence, so motion
+*along* a wall costs nothing and the iteration slides to the minimum in a few steps instead of
+the many small ones point-to-point needs in corridors. Normals come from the model scan
+(principal axis of ±2 neighbouring model points). Correspondences are projective (the scene
+point's polar angle in the model's sensor frame gives the beam, the nearest of the neighbouring
+model beams wins), as in KinectFusion, so no search tree is needed.
+
+Degeneracy (long corridors): the constant-velocity prediction enters as a prior,
+``cost = Σ ρ(eᵢ)/σ_r² + (x − x_pred)ᵀ Λ_pred (x − x_pred)``, so along a direction the scan does
+not observe (the corridor axis: every normal across it) the pose stays at the prediction
+instead of drifting on noise, while observed directions follow the data (a one-step
+Gauss-Newton/Kalman fusion; cf. Zhang, Kaess & Singh 2016 on degeneracy). Directions of the
+normal matrix H = JᵀWJ whose information is below the prior's are counted as degenerate.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["IcpResult", "ModelScan", "icp_point_to_line", "model_scan"]
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ModelScan:
+    """A (virtual) scan in the map frame: points per beam (NaN where none) and their normals."""
+
+    origin: F64  # (2,) sensor position in the map frame
+    yaw: float  # sensor heading, rad
+    angle_min: float
+    angle_increment: float
+    points: F64  # (n, 2), NaN rows where the beam has no model point
+    normals: F64  # (n, 2), unit; NaN where unknown
+    valid: NDArray[np.bool_]  # beams with a point and a normal
+
+    @property
+    def count(self) -> int:
+        return int(self.valid.sum())
+
+    def associate(self, points: F64, window: int = 1) -> tuple[NDArray[np.intp], F64]:
+        """Nearest model beam (among ±``window`` beams of the projective one) for each point.
+
+        Returns the beam index (−1 outside the model's overlap) and the Euclidean distance
+        (inf outside the overlap).
+        """
+        n = len(self.valid)
+        d = points - self.origin
+        phi = np.mod(np.arctan2(d[:, 1], d[:, 0]) - (self.yaw + self.angle_min), 2 * math.pi)
+        centre = np.rint(phi * (1.0 / self.angle_increment)).astype(np.intp)
+        b = centre[:, None] + np.arange(-window, window + 1)[None, :]
+        inb = (b >= 0) & (b < n)
+        b = np.where(inb, b, 0)
+        ok = inb & self.valid[b]
+        diff = points[:, None, :] - self.points[b]
+        dist = np.where(ok, np.hypot(diff[..., 0], diff[..., 1]), np.inf)
+        k = np.argmin(dist, axis=1)
+        rows = np.arange(len(points))
+        best_d = dist[rows, k]
+        best = np.where(np.isfinite(best_d), b[rows, k], -1)
+        return best, best_d
+
+    def distances(self, points: F64, window: int = 1) -> F64:
+        """Euclidean distance to the nearest associated model point (inf outside the overlap)."""
+        return self.associate(points, window)[1]
+
+
+def model_scan(
+    origin: F64,
+    yaw: float,
+    angle_min: float,
+    angle_increment: float,
+    ranges: F64,
+    *,
+    max_gap: float = 0.3,
+    gradient: Callable[[F64], tuple[F64, NDArray[np.bool_]]] | None = None,
+    min_incidence_cos: float = 0.0,
+) -> ModelScan:
+    """Model points and normals from ray-cast ``ranges`` (NaN = no surface).
+
+    With ``gradient`` (points → gradient of the signed distance, valid mask; e.g.
+    `TsdGrid.gradient`) the normal is the map's own surface normal where it is known — far,
+    sparsely sampled surfaces (door recesses down a corridor) keep their orientation.
+    Elsewhere:
+
+    The normal of beam i is the minor principal axis of the valid points among beams i−2…i+2
+    that lie within ``max_gap``·(beam offset) of point i (so normals never bridge depth jumps),
+    oriented towards the sensor.
+    """
+    n = len(ranges)
+    a = yaw + angle_min + angle_increment * np.arange(n)
+    pts = origin + ranges[:, None] * np.column_stack([np.cos(a), np.sin(a)])
+    have = np.isfinite(ranges)
+    sx = np.zeros(n)
+    sy = np.zeros(n)
+    sxx = np.zeros(n)
+    syy = np.zeros(n)
+    sxy = np.zeros(n)
+    cnt = np.zeros(n)
+    p0 = np.where(have[:, None], pts, 0.0)
+    for k in range(-2, 3):
+        lo, hi = max(0, -k), min(n, n - k)
+        src = slice(lo + k, hi + k)
+        dst = slice(lo, hi)
+        q = p0[src] - p0[dst]
+        ok = have[src] & have[dst] & (np.hypot(q[:, 0], q[:, 1]) <= max_gap * max(abs(k), 1))
+        qx = np.where(ok, q[:, 0], 0.0)
+        qy = np.where(ok, q[:, 1], 0.0)
+        sx[dst] += qx
+        sy[dst] += qy
+        sxx[dst] += qx * qx
+        syy[dst] += qy * qy
+        sxy[dst] += qx * qy
+        cnt[dst] += ok
+    c = np.maximum(cnt, 1)
+    cxx = sxx / c - (sx / c) ** 2
+    cyy = syy / c - (sy / c) ** 2
+    cxy = sxy / c - (sx / c) * (sy / c)
+    # direction of the major axis: 0.5·atan2(2cxy, cxx − cyy); the normal is perpendicular
+    theta = 0.5 * np.arctan2(2 * cxy, cxx - cyy)
+    normals = np.column_stack([-np.sin(theta), np.cos(theta)])
+    to_sensor = origin - pts
+    flip = np.einsum("ij,ij->i", normals, np.where(have[:, None], to_sensor, 0.0)) < 0
+    normals[flip] *= -1
+    # a line needs ≥ 3 points and a clear direction (major ≫ minor eigenvalue)
+    tr = cxx + cyy
+    det = cxx * cyy - cxy * cxy
+    disc = np.sqrt(np.maximum(tr * tr / 4 - det, 0.0))
+    lam_min = tr / 2 - disc
+    lam_max = tr / 2 + disc
+    valid = have & (cnt >= 3) & (lam_min <= 0.1 * np.maximum(lam_max, 1e-12))
+    if gradient is not None and np.any(have):
+        idx = np.flatnonzero(have)
+        grad, ok = gradient(pts[idx])
+        norm = np.hypot(grad[:, 0], grad[:, 1])
+        ok &= norm > 0.3
+        idx, grad, norm = idx[ok], grad[ok], norm[ok]
+        normals[idx] = grad / norm[:, None]
+        valid[idx] = True
+    # grazing rays: a range error there says almost nothing across the surface but its noisy
+    # normal couples it into the along-surface direction (the axis of a corridor)
+    ray = np.column_stack([np.cos(a), np.sin(a)])
+    cos_inc = np.abs(np.einsum("ij,ij->i", np.nan_to_num(normals), ray))
+    valid &= cos_inc >= min_incidence_cos
+    pts[~have] = np.nan
+    normals[~valid] = np.nan
+    return ModelScan(
+        origin=np.asarray(origin, np.float64),
+        yaw=float(yaw),
+        angle_min=angle_min,
+        angle_increment=angle_increment,
+        points=pts,
+        normals=normals,
+        valid=valid,
+    )
+
+
+@dataclass(frozen=True)
+class IcpResult:
+    """Sensor pose (x, y, yaw) in the map frame and the match quality."""
+
+    pose: F64  # (3,)
+    inlier_ratio: float  # fraction of overlapping scene points within inlier_distance
+    rms: float  # point-to-line RMS of the inliers, metres
+    overlap: int  # scene points with a model correspondence
+    information: F64  # (3, 3) JᵀJ of the inliers at the solution (x, y, yaw)
+    degenerate: int  # directions observed less well than the prediction (corridor axis)
+    iterations: int
+
+
+def _transform(pose: F64, pts: F64) -> F64:
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.column_stack(
+        [c * pts[:, 0] - s * pts[:, 1] + pose[0], s * pts[:, 0] + c * pts[:, 1] + pose[1]]
+    )
+
+
+def icp_point_to_line(
+    model: ModelScan,
+    scene: F64,
+    pose0: F64,
+    *,
+    prediction: F64 | None = None,
+    iterations: int = 20,
+    max_distance: float = 0.3,
+    min_distance: float = 0.05,
+    inlier_distance: float = 0.1,
+    huber: float = 0.02,
+    prior_sigma_xy: float = 0.01,
+    prior_sigma_yaw: float = math.radians(0.5),
+    range_sigma: float = 0.01,
+    tolerance: float = 1e-4,
+) -> IcpResult:
+    """Align ``scene`` ((N, 2) points in the sensor frame) to ``model`` from ``pose0``.
+
+    The correspondence gate shrinks from ``max_distance`` to ``min_distance`` (halving per
+    iteration); residuals get Huber weights (threshold ``huber``, metres). ``prediction`` (default
+    ``pose0``) is a prior with σ ``prior_sigma_xy`` (m) and ``prior_sigma_yaw`` (rad) against
+    residuals of σ ``range_sigma`` (m). Stops when the update is below ``tolerance`` (m, rad).
+    """
+    pose = np.asarray(pose0, np.float64).copy()
+    pred = pose.copy() if prediction is None else np.asarray(prediction, np.float64)
+    P = np.diag(
+        [
+            (range_sigma / prior_sigma_xy) ** 2,
+            (range_sigma / prior_sigma_xy) ** 2,
+            (range_sigma / prior_sigma_yaw) ** 2,
+        ]
+    )
+    H = np.zeros((3, 3))
+    it = 0
+    gate = max_distance
+    for it in range(1, iterations + 1):  # noqa: B007 (the count is reported)
+        q = _transform(pose, scene)
+        beam, dist = model.associate(q)
+        ok = dist < gate
+        if ok.sum() < 3:
+            break
+        m = model.points[beam[ok]]
+        nrm = model.normals[beam[ok]]
+        qo = q[ok]
+        e = np.einsum("ij,ij->i", nrm, qo - m)
+        arm = qo - pose[:2]
+        J = np.column_stack([nrm[:, 0], nrm[:, 1], nrm[:, 1] * arm[:, 0] - nrm[:, 0] * arm[:, 1]])
+        ae = np.abs(e)
+        w = np.where(ae <= huber, 1.0, huber / np.maximum(ae, 1e-12))
+        dp = pose - pred
+        dp[2] = math.remainder(dp[2], 2 * math.pi)
+        H = (J * w[:, None]).T @ J + P
+        g = (J * w[:, None]).T @ e + P @ dp
+        delta = -np.linalg.solve(H, g)
+        # δ is a rotation about the current sensor position plus a translation: additive in
+        # (x, y, yaw) because the Jacobian's rotation column uses the arm from the sensor
+        pose = pose + delta
+        gate = max(min_distance, gate * 0.5)
+        if np.all(np.abs(delta) < tolerance) and gate <= min_distance:
+            break
+    # quality at the solution
+    q = _transform(pose, scene)
+    beam, dist = model.associate(q)
+    overlap = int(np.isfinite(dist).sum())
+    # inliers: within the first gate of a model point and ``inlier_distance`` of its line (the
+    # model may be sampled sparsely: its points can be far apart along a wall)
+    near = dist < max_distance
+    line = np.full(len(q), np.inf)
+    nb = beam[near]
+    line[near] = np.abs(np.einsum("ij,ij->i", model.normals[nb], q[near] - model.points[nb]))
+    inl = line < inlier_distance
+    n_in = int(inl.sum())
+    degenerate = 0
+    if n_in >= 3:
+        m = model.points[beam[inl]]
+        nrm = model.normals[beam[inl]]
+        e = np.einsum("ij,ij->i", nrm, q[inl] - m)
+        arm = q[inl] - pose[:2]
+        J = np.column_stack([nrm[:, 0], nrm[:, 1], nrm[:, 1] * arm[:, 0] - nrm[:, 0] * arm[:, 1]])
+        H = J.T @ J
+        rms = float(np.sqrt(np.mean(e * e)))
+        # directions where the data carry less information than the prediction
+        degenerate = int((np.linalg.eigvalsh(H) <= P[0, 0]).sum())
+    else:
+        rms = math.inf
+    return IcpResult(
+        pose=pose,
+        inlier_ratio=n_in / overlap if overlap else 0.0,
+        rms=rms,
+        overlap=overlap,
+        information=H,
+        degenerate=degenerate,
+        iterations=it,
+    )

@@ -1,0 +1,171 @@
+"""Loop-closure verification: register one submap's points against an older submap's.
+
+Candidates come from the caller (submap centres within a search radius, not neighbours in
+time). Each is verified by point-to-line ICP over a KD-tree from a few initial headings around
+the current estimate, then accepted by inlier voting: the share of the new submap's points that
+lie within ``inlier_distance`` of the old submap must be high, the overlap large enough and the
+registration well constrained in every direction (a corridor constrains only across its axis: the edge's information says so).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+__all__ = ["LoopMatch", "PointMap", "match_submaps", "point_map", "voxel_downsample"]
+
+F64 = NDArray[np.float64]
+
+
+def voxel_downsample(points: F64, voxel: float) -> F64:
+    """One point (the mean) per ``voxel``-sized square cell."""
+    if len(points) == 0:
+        return points.reshape(0, 2)
+    keys = np.floor(points / voxel).astype(np.int64)
+    _, inv, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    sums = np.zeros((len(counts), 2))
+    np.add.at(sums, inv, points)
+    return sums / counts[:, None]
+
+
+@dataclass(frozen=True)
+class PointMap:
+    """Points of a submap in its own frame, with unit normals and a KD-tree."""
+
+    points: F64
+    normals: F64
+    tree: cKDTree
+
+
+def point_map(points: F64, *, radius: float = 0.15) -> PointMap:
+    """Normals from the principal axes of the neighbours within ``radius`` (≥ 3 points)."""
+    tree = cKDTree(points)
+    normals = np.full_like(points, np.nan)
+    neigh = tree.query_ball_point(points, radius)
+    counts = np.array([len(n) for n in neigh])
+    ok_idx = np.flatnonzero(counts >= 3)
+    for i in ok_idx:
+        q = points[neigh[i]]
+        q = q - q.mean(axis=0)
+        cov = q.T @ q
+        lam, vec = np.linalg.eigh(cov)
+        if lam[0] <= 0.1 * max(lam[1], 1e-12):
+            normals[i] = vec[:, 0]
+    good = np.isfinite(normals[:, 0])
+    return PointMap(points=points[good], normals=normals[good], tree=cKDTree(points[good]))
+
+
+@dataclass(frozen=True)
+class LoopMatch:
+    """``T_old_new`` as (x, y, yaw) with the vote that accepted (or rejected) it."""
+
+    relative: F64
+    inlier_ratio: float
+    inliers: int
+    rms: float
+    min_eigen: float  # second-smallest eigenvalue of JᵀJ per inlier (observability, ≤ 1)
+    accepted: bool
+    information: F64  # (3, 3) normalised JᵀJ per inlier in (x, y, yaw·radius) → (x, y, yaw)
+
+
+def _icp(target: PointMap, src: F64, pose: F64, gates: tuple[float, ...]) -> tuple[F64, F64]:
+    for gate in gates:
+        for _ in range(3):
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            q = src @ np.array([[c, s], [-s, c]]) + pose[:2]
+            d, idx = target.tree.query(q, distance_upper_bound=gate)
+            ok = np.isfinite(d)
+            if ok.sum() < 10:
+                return pose, q
+            m = target.points[idx[ok]]
+            nrm = target.normals[idx[ok]]
+            qo = q[ok]
+            e = np.einsum("ij,ij->i", nrm, qo - m)
+            arm = qo - pose[:2]
+            J = np.column_stack(
+                [nrm[:, 0], nrm[:, 1], nrm[:, 1] * arm[:, 0] - nrm[:, 0] * arm[:, 1]]
+            )
+            w = np.where(np.abs(e) < 0.03, 1.0, 0.03 / np.maximum(np.abs(e), 1e-12))
+            # damping keeps the guess along directions the overlap does not observe
+            H = (J * w[:, None]).T @ J + 1e-2 * len(e) * np.diag([1.0, 1.0, 0.0]) + 1e-9 * np.eye(3)
+            g = (J * w[:, None]).T @ e
+            pose = pose - np.linalg.solve(H, g)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return pose, src @ np.array([[c, s], [-s, c]]) + pose[:2]
+
+
+def match_submaps(
+    old: PointMap,
+    new_points: F64,
+    guess: F64,
+    *,
+    heading_offsets_deg: tuple[float, ...] = (0.0, -4.0, 4.0),
+    inlier_distance: float = 0.1,
+    overlap_distance: float = 0.5,
+    min_inlier_ratio: float = 0.7,
+    min_inliers: int = 100,
+    min_eigen: float = 0.05,
+) -> LoopMatch:
+    """Register ``new_points`` (new submap frame) onto ``old`` starting near ``guess`` (T_old_new).
+
+    The other headings in ``heading_offsets_deg`` are tried only while no start is accepted.
+    Votes: of the new points within ``overlap_distance`` of the old submap after alignment, the
+    share within ``inlier_distance`` must reach ``min_inlier_ratio`` (and at least
+    ``min_inliers`` points); the second-smallest eigenvalue of the point-to-line JᵀJ per inlier
+    (x, y, and yaw scaled by the submap radius) must exceed ``min_eigen``: one unobservable
+    direction (a corridor's axis) is allowed, and `LoopMatch.information` carries it with its
+    small weight into the pose graph.
+    """
+    best: LoopMatch | None = None
+    if len(old.points) < 10 or len(new_points) < 10:
+        return LoopMatch(
+            np.asarray(guess, np.float64), 0.0, 0, math.inf, 0.0, False, np.zeros((3, 3))
+        )
+    centre = new_points.mean(axis=0)
+    radius = max(float(np.sqrt(((new_points - centre) ** 2).sum(axis=1).mean())), 1.0)
+    for off in heading_offsets_deg:
+        pose0 = np.asarray(guess, np.float64).copy()
+        # rotate about the new submap's centroid so that the offset does not swing it away
+        a = math.radians(off)
+        c0, s0 = math.cos(pose0[2]), math.sin(pose0[2])
+        pc = pose0[:2] + np.array(
+            [c0 * centre[0] - s0 * centre[1], s0 * centre[0] + c0 * centre[1]]
+        )
+        pose0[2] += a
+        c1, s1 = math.cos(pose0[2]), math.sin(pose0[2])
+        pose0[:2] = pc - np.array(
+            [c1 * centre[0] - s1 * centre[1], s1 * centre[0] + c1 * centre[1]]
+        )
+        pose, q = _icp(old, new_points, pose0, (1.0, 0.5, 0.25, 0.1))
+        d, idx = old.tree.query(q, distance_upper_bound=overlap_distance)
+        over = np.isfinite(d)
+        inl = d < inlier_distance
+        n_over, n_in = int(over.sum()), int(inl.sum())
+        ratio = n_in / n_over if n_over else 0.0
+        if n_in >= 3:
+            nrm = old.normals[idx[inl]]
+            arm = (q[inl] - pose[:2]) / radius
+            J = np.column_stack(
+                [nrm[:, 0], nrm[:, 1], nrm[:, 1] * arm[:, 0] - nrm[:, 0] * arm[:, 1]]
+            )
+            e = np.einsum("ij,ij->i", nrm, q[inl] - old.points[idx[inl]])
+            M = J.T @ J / n_in
+            eig = float(np.linalg.eigvalsh(M)[1])
+            rms = float(np.sqrt(np.mean(e * e)))
+            S = np.diag([1.0, 1.0, 1.0 / radius])
+            info = S @ M @ S
+        else:
+            eig, rms, info = 0.0, math.inf, np.zeros((3, 3))
+        ok = ratio >= min_inlier_ratio and n_in >= min_inliers and eig >= min_eigen
+        cand = LoopMatch(pose, ratio, n_in, rms, eig, ok, info)
+        if best is None or (cand.accepted, cand.inliers) > (best.accepted, best.inliers):
+            best = cand
+        if best.accepted:
+            break
+    assert best is not None
+    return best

@@ -1,0 +1,264 @@
+"""A growable 2D grid of truncated signed distances with weights (KinectFusion-style TSD).
+
+The grid stores, per cell, the projective signed distance to the nearest surface along the
+sensor ray (metres, positive in front of the surface, truncated to ±``truncation``) and an
+integration weight; weight 0 means unknown. Integration follows Newcombe et al. 2011
+(KinectFusion, eq. 7–9: back-project the cell centre into the scan, ``sdf = r_beam − |c − o|``,
+weighted running average with a weight cap), restricted to the cells near the measured points.
+The grid grows in whole tiles as surveys extend; cell indices stay global (``floor(x / cell)``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["TsdGrid", "integrate_scan"]
+
+F64 = NDArray[np.float64]
+
+
+class TsdGrid:
+    """Signed distances ``sdf`` and weights ``weight`` on a regular grid, rows = y, columns = x."""
+
+    def __init__(
+        self,
+        cell_size: float,
+        truncation: float,
+        *,
+        max_weight: float = 50.0,
+        model_min_weight: float = 0.0,
+        tile: int = 64,
+    ) -> None:
+        if cell_size <= 0 or truncation < cell_size:
+            raise ValueError("need cell_size > 0 and truncation >= cell_size")
+        self.cell_size = float(cell_size)
+        self.truncation = float(truncation)
+        self.max_weight = float(max_weight)
+        # queries (model ray-casts, normals) see only cells integrated more often than this:
+        # static structure gathers weight scan after scan, a person walking by does not
+        self.model_min_weight = float(model_min_weight)
+        self.tile = int(tile)
+        self.gx0 = 0  # global cell index of column 0
+        self.gy0 = 0  # global cell index of row 0
+        self.sdf = np.zeros((0, 0), np.float32)
+        self.weight = np.zeros((0, 0), np.float32)
+        self.mark = np.zeros((0, 0), np.int32)  # scratch for visiting each cell once
+        k = math.ceil(self.truncation / self.cell_size)
+        oy, ox = np.mgrid[-k : k + 1, -k : k + 1]
+        disc = ox**2 + oy**2 <= (k + 0.5) ** 2
+        self._offsets = (oy[disc].astype(np.int64), ox[disc].astype(np.int64))
+
+    # ----------------------------------------------------------------- geometry
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (int(self.sdf.shape[0]), int(self.sdf.shape[1]))
+
+    @property
+    def origin(self) -> tuple[float, float]:
+        """World xy of the lower-left corner of cell (row 0, column 0)."""
+        return (self.gx0 * self.cell_size, self.gy0 * self.cell_size)
+
+    def ensure(self, xmin: float, ymin: float, xmax: float, ymax: float) -> None:
+        """Grow (in whole tiles) so that the box [xmin, xmax] × [ymin, ymax] is inside the grid."""
+        c, t = self.cell_size, self.tile
+        gx_lo = math.floor(math.floor(xmin / c) / t) * t
+        gy_lo = math.floor(math.floor(ymin / c) / t) * t
+        gx_hi = (math.floor(math.floor(xmax / c) / t) + 1) * t
+        gy_hi = (math.floor(math.floor(ymax / c) / t) + 1) * t
+        rows, cols = self.shape
+        if rows and cols:
+            if (
+                gx_lo >= self.gx0
+                and gy_lo >= self.gy0
+                and gx_hi <= self.gx0 + cols
+                and gy_hi <= self.gy0 + rows
+            ):
+                return
+            gx_lo = min(gx_lo, self.gx0)
+            gy_lo = min(gy_lo, self.gy0)
+            gx_hi = max(gx_hi, self.gx0 + cols)
+            gy_hi = max(gy_hi, self.gy0 + rows)
+        sdf = np.zeros((gy_hi - gy_lo, gx_hi - gx_lo), np.float32)
+        weight = np.zeros_like(sdf)
+        if rows and cols:
+            r0, c0 = self.gy0 - gy_lo, self.gx0 - gx_lo
+            sdf[r0 : r0 + rows, c0 : c0 + cols] = self.sdf
+            weight[r0 : r0 + rows, c0 : c0 + cols] = self.weight
+        self.sdf, self.weight, self.gx0, self.gy0 = sdf, weight, gx_lo, gy_lo
+        self.mark = np.zeros(sdf.shape, np.int32)
+
+    def known_bounds(self) -> tuple[float, float, float, float] | None:
+        """World box (xmin, ymin, xmax, ymax) of the cells with weight > 0, or None."""
+        rows = np.flatnonzero(self.weight.any(axis=1))
+        cols = np.flatnonzero(self.weight.any(axis=0))
+        if len(rows) == 0:
+            return None
+        c = self.cell_size
+        return (
+            (self.gx0 + cols[0]) * c,
+            (self.gy0 + rows[0]) * c,
+            (self.gx0 + cols[-1] + 1) * c,
+            (self.gy0 + rows[-1] + 1) * c,
+        )
+
+    # ----------------------------------------------------------------- queries
+    def sample(self, xy: F64) -> tuple[F64, NDArray[np.bool_]]:
+        """Bilinear signed distance (metres) at (N, 2) points; valid where all 4 cells are known
+        (weight above ``model_min_weight``)."""
+        rows, cols = self.shape
+        n = len(xy)
+        if rows < 2 or cols < 2 or n == 0:
+            return np.zeros(n), np.zeros(n, bool)
+        inv = 1.0 / self.cell_size
+        u = xy[:, 0] * inv - 0.5 - self.gx0
+        v = xy[:, 1] * inv - 0.5 - self.gy0
+        i = np.floor(u)
+        j = np.floor(v)
+        fu = u - i
+        fv = v - j
+        inside = (i >= 0) & (j >= 0) & (i < cols - 1) & (j < rows - 1)
+        idx = np.where(inside, j * cols + i, 0).astype(np.intp)
+        sdf = self.sdf.ravel()
+        w = self.weight.ravel()
+        m = self.model_min_weight
+        ok = (
+            inside & (w[idx] > m) & (w[idx + 1] > m) & (w[idx + cols] > m) & (w[idx + cols + 1] > m)
+        )
+        value = (sdf[idx] * (1 - fu) + sdf[idx + 1] * fu) * (1 - fv) + (
+            sdf[idx + cols] * (1 - fu) + sdf[idx + cols + 1] * fu
+        ) * fv
+        return value.astype(np.float64), ok
+
+    def weight_at(self, xy: F64) -> F64:
+        """Integration weight of the cell containing each of the (N, 2) points (0 outside)."""
+        rows, cols = self.shape
+        out = np.zeros(len(xy))
+        if rows == 0 or cols == 0 or len(xy) == 0:
+            return out
+        inv = 1.0 / self.cell_size
+        i = np.floor(xy[:, 0] * inv).astype(np.int64) - self.gx0
+        j = np.floor(xy[:, 1] * inv).astype(np.int64) - self.gy0
+        inside = (i >= 0) & (j >= 0) & (i < cols) & (j < rows)
+        out[inside] = self.weight[j[inside], i[inside]]
+        return out
+
+    def gradient(self, xy: F64) -> tuple[F64, NDArray[np.bool_]]:
+        """(N, 2) gradient of the signed distance (central differences, one cell apart)."""
+        h = self.cell_size
+        n = len(xy)
+        offsets = np.array([[h, 0.0], [-h, 0.0], [0.0, h], [0.0, -h]])
+        s, known = self.sample((xy[None, :, :] + offsets[:, None, :]).reshape(-1, 2))
+        s = s.reshape(4, n)
+        ok: NDArray[np.bool_] = np.all(known.reshape(4, n), axis=0)
+        grad = np.column_stack([(s[0] - s[1]) / (2 * h), (s[2] - s[3]) / (2 * h)])
+        return grad, ok
+
+    # ----------------------------------------------------------------- update
+    def integrate(
+        self,
+        origin: F64,
+        yaw: float,
+        angle_min: float,
+        angle_increment: float,
+        ranges: F64,
+        valid: NDArray[np.bool_],
+    ) -> int:
+        """Fuse one scan into this grid (see `integrate_scan`); returns the cells updated."""
+        return integrate_scan([self], origin, yaw, angle_min, angle_increment, ranges, valid)
+
+
+def integrate_scan(
+    grids: Sequence[TsdGrid],
+    origin: F64,
+    yaw: float,
+    angle_min: float,
+    angle_increment: float,
+    ranges: F64,
+    valid: NDArray[np.bool_],
+    *,
+    max_segment: float = 0.5,
+) -> int:
+    """Fuse one scan taken at sensor position ``origin`` (2,) and heading ``yaw`` (rad) into
+    ``grids`` (same cell size and truncation; e.g. the two active submaps).
+
+    Only the cells within the truncation radius of the measured points (and of the segments
+    joining neighbouring returns less than ``max_segment`` apart) are visited, each once;
+    each is back-projected into the scan (beam index from its polar angle), its projective
+    distance ``r_beam − |c − o|`` truncated to ``truncation`` and averaged in with weight 1 when it
+    lies at most ``truncation`` behind the surface (KinectFusion eq. 7–9; weights capped at
+    ``max_weight`` so the map can follow change).
+    Returns the number of cells updated.
+    """
+    if not grids or not np.any(valid):
+        return 0
+    g0 = grids[0]
+    n = len(ranges)
+    c = g0.cell_size
+    tau = g0.truncation
+    r_all = np.where(valid, ranges, 0.0)
+    a_all = yaw + angle_min + angle_increment * np.arange(n)
+    x_all = origin[0] + r_all * np.cos(a_all)
+    y_all = origin[1] + r_all * np.sin(a_all)
+    # neighbouring returns closer than max_segment lie on one surface: the band between them is
+    # filled too, and cells between their beams get the linearly interpolated range
+    seg = np.hypot(np.diff(x_all), np.diff(y_all))
+    linked = valid[:-1] & valid[1:] & (seg <= max_segment)
+    beams = np.flatnonzero(valid)
+    px, py = x_all[beams], y_all[beams]
+    fill = np.floor(np.where(linked, seg, 0.0) / c).astype(np.int64)
+    if fill.sum():
+        src = np.repeat(np.arange(n - 1), fill)
+        start = np.concatenate([[0], np.cumsum(fill)[:-1]])
+        frac = (np.arange(int(fill.sum())) - start[src] + 1) / (fill[src] + 1)
+        px = np.concatenate([px, x_all[src] + frac * (x_all[src + 1] - x_all[src])])
+        py = np.concatenate([py, y_all[src] + frac * (y_all[src + 1] - y_all[src])])
+    box = (
+        float(px.min()) - 2 * tau,
+        float(py.min()) - 2 * tau,
+        float(px.max()) + 2 * tau,
+        float(py.max()) + 2 * tau,
+    )
+    for g in grids:
+        g.ensure(*box)
+    oy, ox = g0._offsets
+    gx = (np.floor(px / c).astype(np.int64)[:, None] + ox[None, :]).ravel()
+    gy = (np.floor(py / c).astype(np.int64)[:, None] + oy[None, :]).ravel()
+    # visit each cell once: mark it with its position in the list, keep the entries that won
+    cols0 = g0.shape[1]
+    flat0 = (gy - g0.gy0) * cols0 + (gx - g0.gx0)
+    mark = g0.mark.ravel()
+    order = np.arange(len(flat0), dtype=np.int32)
+    mark[flat0] = order
+    first = mark[flat0] == order
+    gx, gy = gx[first], gy[first]
+    wx = (gx + 0.5) * c - origin[0]
+    wy = (gy + 0.5) * c - origin[1]
+    # polar angle measured from the first beam, in [0, 2π): fractional beam index
+    phi = np.mod(np.arctan2(wy, wx) - (yaw + angle_min), 2 * math.pi) * (1.0 / angle_increment)
+    beam = np.rint(phi).astype(np.int64)
+    beam[beam >= n] = 0
+    ok = valid[beam] & (beam < n)
+    r_cell = ranges[beam]
+    lo = np.minimum(np.floor(phi).astype(np.int64), n - 2)
+    lo = np.maximum(lo, 0)
+    between = linked[lo] & (phi >= lo) & (phi <= lo + 1)
+    t = np.clip(phi - lo, 0.0, 1.0)
+    r_cell = np.where(between, r_all[lo] * (1 - t) + r_all[lo + 1] * t, r_cell)
+    ok |= between
+    sdf = r_cell - np.hypot(wx, wy)
+    ok &= sdf >= -tau
+    gx, gy = gx[ok], gy[ok]
+    d = np.minimum(sdf[ok], tau).astype(np.float32)
+    for g in grids:
+        flat = (gy - g.gy0) * g.shape[1] + (gx - g.gx0)
+        S = g.sdf.ravel()
+        W = g.weight.ravel()
+        w_old = W[flat]
+        w_new = w_old + 1.0
+        S[flat] = (S[flat] * w_old + d) / w_new
+        W[flat] = np.minimum(w_new, g.max_weight)
+    return len(d)

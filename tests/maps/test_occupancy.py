@@ -1,0 +1,76 @@
+"""Profiler occupancy in a square room seen from a known pose (REP 117 ranges)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from lasermap_cli.geometry.trajectory import Trajectory
+from lasermap_cli.io.records import LaserScan
+from lasermap_cli.maps.occupancy import profiler_occupancy, profiler_rays
+
+HALF = 3.02  # the room spans [-3.02, 3.02]² around the sensor (walls inside cells)
+
+
+def room_ranges(angles: np.ndarray) -> np.ndarray:
+    c, s = np.abs(np.cos(angles)), np.abs(np.sin(angles))
+    with np.errstate(divide="ignore"):
+        return np.minimum(HALF / np.maximum(c, 1e-12), HALF / np.maximum(s, 1e-12))
+
+
+def scans(n: int = 20, *, gap: bool = False) -> list[LaserScan]:
+    rng = np.random.default_rng(0)
+    beams = 720
+    angle_min, inc = -np.pi, 2 * np.pi / beams
+    out = []
+    for k in range(n):
+        angles = angle_min + inc * np.arange(beams)
+        r = room_ranges(angles) + rng.normal(0, 0.005, beams)
+        if gap:  # an open doorway towards +x: nothing within range there
+            r[np.abs(angles) < 0.1] = np.inf
+        r[::97] = np.nan  # invalid returns are ignored
+        out.append(
+            LaserScan(
+                stamp=10.0 + 0.04 * k,
+                frame_id="profiler",
+                angle_min=angle_min,
+                angle_increment=inc,
+                time_increment=0.04 / beams,
+                scan_time=0.04,
+                range_min=0.05,
+                range_max=10.0,
+                ranges=r.astype(np.float32),
+            )
+        )
+    return out
+
+
+def still(t0: float = 9.0, t1: float = 12.0) -> Trajectory:
+    return Trajectory(np.array([t0, t1]), Rotation.identity(2), np.zeros((2, 3)))
+
+
+def state(states: np.ndarray, origin: tuple[float, float], x: float, y: float) -> int:
+    return int(states[int((y - origin[1]) / 0.05), int((x - origin[0]) / 0.05)])
+
+
+def test_room_walls_free_inside_unknown_outside() -> None:
+    states, counts = profiler_occupancy(scans(), still(), np.eye(4), resolution=0.05)
+    o = counts.origin
+    assert state(states, o, 0.0, 0.0) == 0 and state(states, o, 1.5, -2.0) == 0
+    for x, y in ((HALF - 0.01, 0.3), (-HALF + 0.01, -1.0), (0.7, HALF - 0.01), (2.0, -HALF + 0.01)):
+        assert state(states, o, x, y) == 100, (x, y)
+    assert state(states, o, HALF + 0.4, 0.0) == -1
+    walls = states == 100
+    assert 4 * 120 * 0.9 < walls.sum() < 4 * 120 * 1.3  # about one cell thick
+
+
+def test_no_return_is_free_up_to_range_max() -> None:
+    states, counts = profiler_occupancy(scans(gap=True), still(), np.eye(4), resolution=0.05)
+    assert state(states, counts.origin, 6.0, 0.0) == 0  # seen free through the doorway
+    _, _, hit = profiler_rays(scans(gap=True), still(), np.eye(4), no_return_free=False)
+    assert hit.all()
+
+
+def test_beams_outside_the_trajectory_are_dropped() -> None:
+    starts, _, _ = profiler_rays(scans(), still(10.0, 10.2), np.eye(4))
+    assert 0 < len(starts) < 20 * 720

@@ -1,0 +1,92 @@
+"""Simulated surveys with a gait and the helpers the refinement tests share."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+from scipy.ndimage import gaussian_filter1d
+from scipy.spatial.transform import Rotation
+
+from lasermap_cli.semirigid.poses import interpolate_points
+from lasermap_cli.simulate import SimulatedSurvey, preset_config, simulate_survey
+
+F64 = NDArray[np.float64]
+
+
+@dataclass
+class Problem:
+    """Arrays for `refine_trajectory` from a simulated survey and figures against ground truth."""
+
+    survey: SimulatedSurvey
+    points_base: F64
+    times: F64
+    node: NDArray[np.int64]
+    node_times: F64
+    truth: F64  # (N, 4, 4) gt T_world_base at the node times
+    planar: F64  # (N, 4, 4) the start: gt x, y, yaw (+ slam2d-like noise), z const, roll=pitch=0
+    scene: object
+
+    def cloud(self, poses: F64, step: int = 5) -> F64:
+        R, t = poses[:, :3, :3], poses[:, :3, 3]
+        return interpolate_points(
+            self.node_times, R, t, self.times[::step], self.points_base[::step]
+        )
+
+    def surface_rms(self, poses: F64, cutoff: float = 0.3, step: int = 5) -> float:
+        """RMS point-to-surface distance (m) of the static structure: points within ``cutoff``
+        of the gt mesh (people and outliers farther away are left out)."""
+        import open3d as o3d
+
+        xyz = self.cloud(poses, step).astype(np.float32)
+        d = self.scene.compute_distance(o3d.core.Tensor(xyz)).numpy()  # type: ignore[attr-defined]
+        d = d[d < cutoff]
+        return float(np.sqrt(np.mean(d**2)))
+
+    def ate(self, poses: F64) -> tuple[float, float]:
+        """Translation RMSE (m) and rotation RMSE (deg) against gt, no alignment (same frame)."""
+        e = np.linalg.norm(poses[:, :3, 3] - self.truth[:, :3, 3], axis=1)
+        rot = Rotation.from_matrix(self.truth[:, :3, :3]).inv() * Rotation.from_matrix(
+            poses[:, :3, :3]
+        )
+        return float(np.sqrt(np.mean(e**2))), float(
+            np.degrees(np.sqrt(np.mean(rot.magnitude() ** 2)))
+        )
+
+
+def make_problem(survey: SimulatedSurvey, *, seed: int = 1) -> Problem:
+    import open3d as o3d
+
+    slices = [s for s in survey.scanner_slices if len(s)]
+    T_bs = survey.gt_rig.sensor("scanner").T_base_sensor
+    points = np.concatenate([s.xyz for s in slices]) @ T_bs[:3, :3].T + T_bs[:3, 3]
+    times = np.concatenate([s.time for s in slices])
+    node = np.concatenate([np.full(len(s), i, np.int64) for i, s in enumerate(slices)])
+    node_times = np.array([0.5 * (s.time.min() + s.time.max()) for s in slices])
+    truth = survey.gt_trajectory.interpolate_matrices(node_times)
+    yaw = Rotation.from_matrix(truth[:, :3, :3]).as_euler("ZYX")[:, 0]
+    # slam2d-like error: a smooth random walk, 1.5 cm and 0.2° at most
+    rng = np.random.default_rng(seed)
+    walk = gaussian_filter1d(np.cumsum(rng.normal(size=(len(node_times), 3)), axis=0), 50, axis=0)
+    walk /= np.abs(walk).max(axis=0)
+    planar = np.zeros_like(truth)
+    planar[:, 3, 3] = 1.0
+    planar[:, :3, :3] = Rotation.from_euler(
+        "z", (yaw + np.radians(0.2) * walk[:, 2])[:, None]
+    ).as_matrix()
+    planar[:, :2, 3] = truth[:, :2, 3] + 0.015 * walk[:, :2]
+    planar[:, 2, 3] = truth[:, 2, 3].mean()
+    vertices, triangles = survey.scene.mesh()
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32))
+    )
+    return Problem(survey, points, times, node, node_times, truth, planar, scene)
+
+
+@pytest.fixture(scope="package")
+def sample_problem() -> Problem:
+    """The 40 s "sample" survey (50 lines/s × 152 points, 5 mm noise, 2 people walking by)."""
+    return make_problem(simulate_survey(preset_config("sample", seed=3)))

@@ -1,0 +1,181 @@
+"""The building blocks: LUM links, point-to-plane links, pairing, weights, subsampling, config."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from lasermap_cli.config.refine import RefineConfig
+from lasermap_cli.errors import StageError
+from lasermap_cli.semirigid import refine_trajectory
+from lasermap_cli.semirigid.consistent import lum_links
+from lasermap_cli.semirigid.linear import NormalEquations, link_terms, point_jacobians
+from lasermap_cli.semirigid.pairs import closest_pairs, estimate_normals
+from lasermap_cli.semirigid.poses import apply_twists, correction_steps, interpolate_points
+from lasermap_cli.semirigid.robust import robust_scale, robust_weights
+from lasermap_cli.semirigid.sections import (
+    nearest_section,
+    section_representatives,
+    spread_section_twists,
+    voxel_subsample,
+)
+
+XI = np.array([0.05, -0.02, 0.03, 0.01, -0.02, 0.015])
+
+
+def _displaced(n: int = 2000) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(0)
+    p = rng.uniform(-5, 5, (n, 3))
+    R, t = apply_twists(np.eye(3)[None], np.zeros((1, 3)), XI[None])
+    return p, p @ R[0].T + t[0]
+
+
+def _fix_first(eq: NormalEquations) -> None:
+    info = np.eye(6)[None] * 1e12
+    eq.add_unary(np.zeros(1, np.int64), info, np.zeros((1, 6)))
+
+
+def test_lum_link_recovers_the_relative_pose() -> None:
+    p, q = _displaced()
+    n = len(p)
+    links, sigma = lum_links(
+        np.zeros(n, np.int64), np.ones(n, np.int64), p, q, np.ones(n), min_pairs=10
+    )
+    assert links.count.tolist() == [n]
+    eq = NormalEquations(2)
+    eq.add_links(links.lo, links.hi, links.info, links.grad)
+    _fix_first(eq)
+    xi = eq.solve()
+    # one linearised step: first-order accurate
+    np.testing.assert_allclose(xi[1], -XI, atol=2e-3)
+    assert sigma[0] < 0.05
+
+
+def test_lum_drops_links_with_too_few_pairs() -> None:
+    p, q = _displaced(100)
+    links, _ = lum_links(
+        np.zeros(100, np.int64), np.ones(100, np.int64), p, q, np.ones(100), min_pairs=250
+    )
+    assert len(links.lo) == 0
+
+
+@pytest.mark.parametrize("swap", [False, True])
+def test_point_to_plane_link_either_order(swap: bool) -> None:
+    p, q = _displaced()
+    rng = np.random.default_rng(1)
+    normals = rng.normal(size=p.shape)
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    J = point_jacobians(normals, 0.5 * (p + q))
+    r0 = np.einsum("ij,ij->i", normals, p - q)
+    a, b = np.zeros(len(p), np.int64), np.ones(len(p), np.int64)
+    links = (
+        link_terms(b, a, J, -r0, np.ones(len(p)))
+        if swap
+        else link_terms(a, b, J, r0, np.ones(len(p)))
+    )
+    eq = NormalEquations(2)
+    eq.add_links(links.lo, links.hi, links.info, links.grad)
+    _fix_first(eq)
+    np.testing.assert_allclose(eq.solve()[1], -XI, atol=2e-3)
+
+
+def test_pairs_only_between_points_far_apart_in_time() -> None:
+    rng = np.random.default_rng(2)
+    xyz = rng.uniform(0, 1, (3000, 3))
+    times = np.repeat(np.arange(30.0), 100)  # 30 "sweeps" at the same place
+    ia, ib, d = closest_pairs(xyz, times, max_distance=0.3, min_separation=6.0)
+    assert len(ia) > 2500
+    assert np.all(np.abs(times[ia] - times[ib]) >= 6.0)
+    assert np.all(d <= 0.3)
+
+
+def test_normals_of_a_plane() -> None:
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(0, 2, (500, 2))
+    xyz = np.column_stack([xy, 0.1 * xy[:, 0]])
+    normals, flat = estimate_normals(xyz, np.zeros(500, np.int64))
+    expect = np.array([-0.1, 0.0, 1.0]) / np.sqrt(1.01)
+    assert np.all(np.abs(normals @ expect) > 0.999)
+    assert np.all(flat > 0.99)
+
+
+def test_robust_weights() -> None:
+    r = np.array([0.0, 0.01, 0.1])
+    assert robust_scale(np.array([0.01, -0.01, 0.01])) == pytest.approx(0.014826)
+    np.testing.assert_allclose(robust_weights(r, 0.01, "huber", 2.0), [1.0, 1.0, 0.2])
+    np.testing.assert_allclose(robust_weights(r, 0.01, "cauchy", 1.0), [1.0, 0.5, 1 / 101])
+    np.testing.assert_allclose(robust_weights(r, 0.01, "none", 1.0), 1.0)
+
+
+def test_voxel_subsample_keeps_one_point_per_cell_and_group() -> None:
+    xyz = np.array([[0.01, 0.01, 0.01], [0.05, 0.05, 0.05], [0.5, 0.0, 0.0], [0.05, 0.05, 0.05]])
+    keep = voxel_subsample(xyz, np.array([0, 0, 0, 1]), 0.1)
+    assert keep.tolist() == [1, 2, 3]  # the one nearest the cell centre, per group
+
+
+def test_sections_spread_linearly() -> None:
+    reps = section_representatives(250, 100)
+    assert reps.tolist() == [0, 100, 200, 249]
+    assert nearest_section(np.array([0, 49, 51, 240]), reps).tolist() == [0, 0, 1, 3]
+    xi = spread_section_twists(np.array([[0.0] * 6, [1.0] * 6, [0.0] * 6, [0.0] * 6]), reps, 250)
+    assert xi[50, 0] == pytest.approx(0.5)
+    assert xi[100, 5] == pytest.approx(1.0)
+
+
+def test_interpolation_and_steps() -> None:
+    times = np.array([0.0, 1.0])
+    R = np.repeat(np.eye(3)[None], 2, axis=0)
+    R[1] = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # 90° yaw
+    t = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    out = interpolate_points(times, R, t, np.array([0.5]), np.array([[1.0, 0.0, 0.0]]))
+    h = np.sqrt(0.5)
+    np.testing.assert_allclose(out[0], [1.0 + h, h, 0.0], atol=1e-12)
+    d = correction_steps(np.repeat(np.eye(3)[None], 3, axis=0), np.zeros((3, 3)))
+    assert d.shape == (2, 6) and np.all(d == 0)
+
+
+def test_refine_rejects_bad_input() -> None:
+    with pytest.raises(StageError, match="at least two scanner slices"):
+        refine_trajectory(
+            np.zeros((3, 3)), np.zeros(3), np.zeros(3, np.int64), np.zeros(1), np.eye(4)[None]
+        )
+    with pytest.raises(StageError, match="not strictly increasing"):
+        refine_trajectory(
+            np.zeros((3, 3)),
+            np.zeros(3),
+            np.zeros(3, np.int64),
+            np.zeros(2),
+            np.repeat(np.eye(4)[None], 2, 0),
+        )
+
+
+def test_yaml_defaults_match_the_model() -> None:
+    path = Path(__file__).resolve().parents[2] / "configs" / "refine.yaml"
+    data = yaml.safe_load(path.read_text())
+    assert data == RefineConfig().model_dump()
+
+
+def test_function_defaults_match_the_config() -> None:
+    import inspect
+
+    signature = inspect.signature(refine_trajectory)
+    for name, value in RefineConfig().model_dump().items():
+        if name in signature.parameters:
+            assert signature.parameters[name].default == value, name
+
+
+def test_pcg_and_lu_agree_on_a_chain_with_links() -> None:
+    rng = np.random.default_rng(4)
+    n = 60
+    eq = NormalEquations(n)
+    lam = np.repeat((np.eye(6) * 100.0)[None], n - 1, axis=0)
+    lo = np.arange(n - 1, dtype=np.int64)
+    eq.add_links(lo, lo + 1, lam, rng.normal(size=(n - 1, 6)))
+    a = rng.integers(0, n - 10, 40)
+    G = rng.normal(size=(40, 6, 6))
+    eq.add_links(a, a + 10, np.einsum("nij,nkj->nik", G, G), rng.normal(size=(40, 6)))
+    _fix_first(eq)
+    np.testing.assert_allclose(eq.solve("pcg", rtol=1e-12), eq.solve("lu"), atol=1e-7)

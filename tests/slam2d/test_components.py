@@ -1,0 +1,152 @@
+"""TSD grid, ray casting, ICP, RANSAC and the pose graph on the tiny wall scene."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lasermap_cli.slam2d.dynamic import foreground_blobs
+from lasermap_cli.slam2d.icp import icp_point_to_line, model_scan
+from lasermap_cli.slam2d.posegraph import Edge, compose_pose, optimise_pose_graph, relative_pose
+from lasermap_cli.slam2d.ransac import ransac_2d
+from lasermap_cli.slam2d.raycast import raycast
+from lasermap_cli.slam2d.tsd_grid import TsdGrid
+from tests.slam2d.walls import cast, make_scans, room_walls
+
+BEAMS = 541
+FOV = math.radians(270.0)
+ANGLES = -FOV / 2 + FOV / (BEAMS - 1) * np.arange(BEAMS)
+
+
+def _grid_from(pose: np.ndarray, scans: int = 5) -> TsdGrid:
+    grid = TsdGrid(0.05, 0.1)
+    walls = room_walls()
+    for k in range(scans):
+        r = cast(walls, pose[:2], pose[2] + ANGLES, 20.0) + np.random.default_rng(k).normal(
+            0, 0.005, BEAMS
+        )
+        grid.integrate(
+            pose[:2], float(pose[2]), float(ANGLES[0]), FOV / (BEAMS - 1), r, np.isfinite(r)
+        )
+    return grid
+
+
+def test_integration_touches_only_cells_near_the_returns_and_raycast_finds_the_walls() -> None:
+    pose = np.array([6.0, 1.5, 0.3])
+    grid = _grid_from(pose)
+    known = grid.weight > 0
+    assert 0 < known.sum() < 0.2 * known.size  # a band around the walls, not the whole room
+    truth = cast(room_walls(), pose[:2], pose[2] + ANGLES, 20.0)
+    r = raycast(grid, pose[:2], float(pose[2]), ANGLES, range_min=0.1, range_max=20.0)
+    both = np.isfinite(truth) & np.isfinite(r)
+    assert both.mean() > 0.8
+    assert np.median(np.abs(r[both] - truth[both])) < 0.01
+    # hinted casting gives the same answer with a handful of samples per beam (beams meeting a
+    # wall obliquely, where the band behind it is thinner than the one-cell bracket, get none)
+    rh = raycast(grid, pose[:2], float(pose[2]), ANGLES, range_min=0.1, range_max=20.0, hints=truth)
+    ok = both & np.isfinite(rh)
+    assert ok.mean() > 0.8
+    assert np.median(np.abs(rh[ok] - r[ok])) < 0.005
+
+
+def test_grid_grows_in_tiles_and_keeps_its_content() -> None:
+    grid = _grid_from(np.array([6.0, 1.5, 0.3]), scans=1)
+    before = grid.sdf.copy(), grid.weight.sum()
+    x0, y0 = grid.origin
+    grid.ensure(-30.0, -20.0, 40.0, 30.0)
+    assert grid.origin[0] <= -30.0 and grid.origin[1] <= -20.0
+    assert grid.weight.sum() == pytest.approx(before[1])
+    assert grid.shape[0] % grid.tile == 0 and grid.shape[1] % grid.tile == 0
+    del x0, y0
+
+
+def _model_and_scene(true_pose: np.ndarray, model_pose: np.ndarray):  # type: ignore[no-untyped-def]
+    grid = _grid_from(model_pose)
+    r_model = raycast(
+        grid, model_pose[:2], float(model_pose[2]), ANGLES, range_min=0.1, range_max=20.0
+    )
+    model = model_scan(
+        model_pose[:2], float(model_pose[2]), float(ANGLES[0]), FOV / (BEAMS - 1), r_model,
+        gradient=grid.gradient,
+    )  # fmt: skip
+    scan = make_scans(room_walls(), np.array([0.0]), true_pose[None, :])[0]
+    return model, scan.points()
+
+
+def test_point_to_line_icp_recovers_a_small_offset() -> None:
+    truth = np.array([6.3, 1.6, 0.33])
+    model, pts = _model_and_scene(truth, np.array([6.0, 1.5, 0.3]))
+    res = icp_point_to_line(model, pts, truth + np.array([0.06, -0.05, math.radians(2.0)]))
+    assert np.hypot(*(res.pose[:2] - truth[:2])) < 0.005
+    assert abs(res.pose[2] - truth[2]) < math.radians(0.1)
+    assert res.inlier_ratio > 0.95 and res.rms < 0.02
+
+
+def test_ransac_brings_a_large_offset_into_the_icp_basin() -> None:
+    truth = np.array([6.3, 1.6, 0.33])
+    model, pts = _model_and_scene(truth, np.array([6.0, 1.5, 0.3]))
+    guess = truth + np.array([0.3, -0.25, math.radians(12.0)])
+    bad = icp_point_to_line(model, pts, guess, max_distance=0.1)
+    assert np.hypot(*(bad.pose[:2] - truth[:2])) > 0.05  # ICP alone stays out
+    sub = pts[::4]
+    c, s = math.cos(guess[2]), math.sin(guess[2])
+    scene_map = sub @ np.array([[c, s], [-s, c]]) + guess[:2]
+    model_pts = model.points[model.valid][::4]
+    rr = ransac_2d(
+        model_pts, scene_map, guess[:2], model.distances, np.random.default_rng(0),
+        iterations=50, max_translation=0.5, max_rotation=math.radians(20.0),
+    )  # fmt: skip
+    start = np.array(
+        [guess[0] + rr.translation[0], guess[1] + rr.translation[1], guess[2] + rr.angle]
+    )
+    assert np.hypot(*(start[:2] - truth[:2])) < 0.1
+    res = icp_point_to_line(model, pts, start)
+    assert np.hypot(*(res.pose[:2] - truth[:2])) < 0.01
+
+
+def test_pose_graph_closes_a_square() -> None:
+    rng = np.random.default_rng(3)
+    truth = np.array(
+        [[0, 0, 0], [4, 0, math.pi / 2], [4, 4, math.pi], [0, 4, -math.pi / 2], [0, 0, 0]], float
+    )
+    odo = [truth[0]]
+    edges = []
+    for i in range(4):
+        rel = (
+            relative_pose(truth[i], truth[i + 1])
+            + np.array([0.05, 0.0, 0.02])
+            + rng.normal(0, 0.005, 3)
+        )
+        edges.append(Edge(i, i + 1, rel, np.diag([100.0, 100.0, 1000.0])))
+        odo.append(compose_pose(odo[-1], rel))
+    drift = np.hypot(*(odo[-1][:2] - truth[-1][:2]))
+    edges.append(Edge(0, 4, np.zeros(3), np.diag([1e4, 1e4, 1e5]), robust=True))
+    opt = optimise_pose_graph(np.array(odo), edges)
+    assert drift > 0.2
+    assert np.hypot(*(opt[-1][:2] - truth[-1][:2])) < 0.02
+    assert np.allclose(opt[0], truth[0])
+
+
+def test_foreground_blobs_are_small_runs_in_front_of_the_background() -> None:
+    inc = math.radians(0.5)
+    n = 361
+    angles = inc * np.arange(n) - math.radians(90)
+    ranges = 5.0 / np.maximum(np.cos(angles), 0.2)  # a wall ahead
+    valid = np.ones(n, bool)
+    person = slice(170, 182)  # 12 beams at 2 m: ~0.2 m wide
+    ranges[person] = 2.0
+    ranges[100] = 1.0  # a single stray return: an edge, not a person
+    wide = slice(250, 330)  # 80 beams at 2 m: ~1.4 m wide, a cupboard
+    ranges[wide] = 2.0
+    ranges[:4] = 1.5  # at the edge of the field of view: what lies beyond is unknown
+    ranges[40:46] = 3.0  # a run with no return on either side is a blob too
+    valid[39] = valid[46] = False
+    label = foreground_blobs(ranges, valid, inc)
+    blobs = {int(k): np.flatnonzero(label == k) for k in np.unique(label[label >= 0])}
+    assert sorted(tuple(b) for b in blobs.values()) == [
+        tuple(range(40, 46)),
+        tuple(range(170, 182)),
+    ]
+    assert np.all(foreground_blobs(ranges, valid, inc, min_jump=4.0)[person] < 0)
