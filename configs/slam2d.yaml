@@ -6,8 +6,6 @@
 cell_size: 0.05          # TSD cell size, m (2.5–5 cm)
 truncation: 0.1          # truncation radius of the signed distance, m (a few cells)
 max_weight: 50.0         # weight cap of a cell; lower forgets faster (people, doors)
-model_min_weight: 0.0    # the model scan sees only cells integrated more often than this, so a
-                         # person walking by (few updates per cell) does not drag the tracking
 model_range: 30.0        # returns and model rays beyond this range are ignored, m
 # dynamic objects: a short run of returns standing in front of the background on both sides (a
 # person) is kept out of ICP unless most of its points lie on map cells of static weight; in a

@@ -18,9 +18,6 @@ class Slam2dConfig(StageConfig):
     cell_size: float = Field(0.05, gt=0, description="TSD cell size, m")
     truncation: float = Field(0.1, gt=0, description="truncation radius of the signed distance, m")
     max_weight: float = Field(50.0, ge=1, description="weight cap of a cell (lower adapts faster)")
-    model_min_weight: float = Field(
-        0.0, ge=0, description="the model sees only cells integrated more often (drops people)"
-    )
     model_range: float = Field(
         30.0, gt=0, description="returns and model rays beyond this are ignored, m"
     )

@@ -58,7 +58,6 @@ class Slam2dParams:
     cell_size: float = 0.05
     truncation: float = 0.1
     max_weight: float = 50.0
-    model_min_weight: float = 0.0
     model_range: float = 30.0
     dynamic_rejection: bool = True
     blob_max_width: float = 0.7
@@ -255,7 +254,6 @@ def run_slam2d(
                 p.cell_size,
                 p.truncation,
                 max_weight=p.max_weight,
-                model_min_weight=p.model_min_weight,
             ),
         )
         submaps.append(sm)
@@ -365,31 +363,24 @@ def run_slam2d(
             angles = scan.angles
             # 2. model: ray-cast at the last pose, hinted by the last scan's ranges
             hints = last_ranges if last_ranges is not None and len(last_ranges) == n else None
-            # cells seen fewer than model_min_weight times (people walking by) stay out of the
-            # model; while the map is young and that leaves too little, every cell counts
-            for min_weight in dict.fromkeys((p.model_min_weight, 0.0)):
-                target.grid.model_min_weight = min_weight
-                r_model = raycast(
-                    target.grid,
-                    last_pose[:2],
-                    float(last_pose[2]),
-                    angles,
-                    range_min=scan.range_min,
-                    range_max=min(scan.range_max, p.model_range),
-                    hints=hints,
-                )
-                model = model_scan(
-                    last_pose[:2],
-                    float(last_pose[2]),
-                    scan.angle_min,
-                    scan.angle_increment,
-                    r_model,
-                    gradient=target.grid.gradient if p.map_normals else None,
-                    min_incidence_cos=math.cos(math.radians(p.max_incidence_deg)),
-                )
-                if model.count >= max(p.min_points, valid.sum() // 2):
-                    break
-            target.grid.model_min_weight = p.model_min_weight
+            r_model = raycast(
+                target.grid,
+                last_pose[:2],
+                float(last_pose[2]),
+                angles,
+                range_min=scan.range_min,
+                range_max=min(scan.range_max, p.model_range),
+                hints=hints,
+            )
+            model = model_scan(
+                last_pose[:2],
+                float(last_pose[2]),
+                scan.angle_min,
+                scan.angle_increment,
+                r_model,
+                gradient=target.grid.gradient if p.map_normals else None,
+                min_incidence_cos=math.cos(math.radians(p.max_incidence_deg)),
+            )
             if model.count < p.min_points:
                 new_pose = pred
                 reason = "empty model"

@@ -30,7 +30,6 @@ class TsdGrid:
         truncation: float,
         *,
         max_weight: float = 50.0,
-        model_min_weight: float = 0.0,
         tile: int = 64,
     ) -> None:
         if cell_size <= 0 or truncation < cell_size:
@@ -38,9 +37,6 @@ class TsdGrid:
         self.cell_size = float(cell_size)
         self.truncation = float(truncation)
         self.max_weight = float(max_weight)
-        # queries (model ray-casts, normals) see only cells integrated more often than this:
-        # static structure gathers weight scan after scan, a person walking by does not
-        self.model_min_weight = float(model_min_weight)
         self.tile = int(tile)
         self.gx0 = 0  # global cell index of column 0
         self.gy0 = 0  # global cell index of row 0
@@ -107,8 +103,7 @@ class TsdGrid:
 
     # ----------------------------------------------------------------- queries
     def sample(self, xy: F64) -> tuple[F64, NDArray[np.bool_]]:
-        """Bilinear signed distance (metres) at (N, 2) points; valid where all 4 cells are known
-        (weight above ``model_min_weight``)."""
+        """Bilinear signed distance (metres) at (N, 2) points; valid where all 4 cells are known."""
         rows, cols = self.shape
         n = len(xy)
         if rows < 2 or cols < 2 or n == 0:
@@ -124,9 +119,8 @@ class TsdGrid:
         idx = np.where(inside, j * cols + i, 0).astype(np.intp)
         sdf = self.sdf.ravel()
         w = self.weight.ravel()
-        m = self.model_min_weight
         ok = (
-            inside & (w[idx] > m) & (w[idx + 1] > m) & (w[idx + cols] > m) & (w[idx + cols + 1] > m)
+            inside & (w[idx] > 0) & (w[idx + 1] > 0) & (w[idx + cols] > 0) & (w[idx + cols + 1] > 0)
         )
         value = (sdf[idx] * (1 - fu) + sdf[idx + 1] * fu) * (1 - fv) + (
             sdf[idx + cols] * (1 - fu) + sdf[idx + cols + 1] * fu
