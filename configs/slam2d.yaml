@@ -71,5 +71,4 @@ seed: 0                  # seed of the RANSAC draws
 # --- output map (map_2d.pgm/.yaml, rebuilt from the corrected trajectory)
 map_resolution: 0.05     # occupancy cell size, m
 map_scan_stride: 2       # the rays of every n-th scan carve free space
-map_occupied_ratio: 0.35 # hits / (hits + misses) above this → occupied
-map_free_ratio: 0.1      # below this (with at least one miss) → free
+map_occupied_ratio: 0.4  # hits / (hits + misses) above this → occupied (as export-map's maps)

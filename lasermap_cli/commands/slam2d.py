@@ -87,8 +87,8 @@ def run_stage(
     from lasermap_cli.io.records import LaserScan
     from lasermap_cli.io.rig import read_rig
     from lasermap_cli.io.trajectories import write_tum
+    from lasermap_cli.maps.occupancy import profiler_occupancy
     from lasermap_cli.report import stage_clock, update_report
-    from lasermap_cli.slam2d.mapping import occupancy_counts, occupancy_from_counts
     from lasermap_cli.slam2d.slam import Slam2dParams, run_slam2d
     from lasermap_cli.slam2d.trajectory import base_trajectory, profiler_start_pose
 
@@ -132,20 +132,16 @@ def run_stage(
         trajectory = base_trajectory(result.times, result.poses, T_base_profiler)
         out.mkdir(parents=True, exist_ok=True)
         write_tum(out / "trajectory_2d.tum", trajectory)
-        hits, misses, corner = occupancy_counts(
-            scans,
-            result.poses,
+        # the same hit/miss ray casting as export-map's profiler maps (Amanatides–Woo)
+        states, counts = profiler_occupancy(
+            scans[:: cfg.map_scan_stride],
+            trajectory,
+            T_base_profiler,
             resolution=cfg.map_resolution,
+            occupied_threshold=cfg.map_occupied_ratio,
             max_range=cfg.model_range,
-            scan_stride=cfg.map_scan_stride,
         )
-        grid = OccupancyGrid(
-            occupancy_from_counts(
-                hits, misses, occupied_ratio=cfg.map_occupied_ratio, free_ratio=cfg.map_free_ratio
-            ),
-            cfg.map_resolution,
-            (corner[0], corner[1], 0.0),
-        )
+        grid = OccupancyGrid(states, counts.resolution, (*counts.origin, 0.0))
         write_map_server(out / "map_2d.yaml", grid)
         write_png_preview(
             out / "map_2d.png", grid, trajectory.translations[:, :2], title="slam2d: map and path"

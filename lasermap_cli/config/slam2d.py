@@ -103,6 +103,5 @@ class Slam2dConfig(StageConfig):
     map_resolution: float = Field(0.05, gt=0, description="occupancy map cell size, m")
     map_scan_stride: int = Field(2, ge=1, description="rays of every n-th scan carve free space")
     map_occupied_ratio: float = Field(
-        0.35, gt=0, lt=1, description="hits/(hits+misses) above → occupied"
+        0.4, gt=0, lt=1, description="hits/(hits+misses) above → occupied (maps.occupancy)"
     )
-    map_free_ratio: float = Field(0.1, ge=0, lt=1, description="below (with misses) → free")

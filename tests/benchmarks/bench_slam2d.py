@@ -54,9 +54,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
+    from lasermap_cli.maps.occupancy import profiler_occupancy
     from lasermap_cli.simulate import preset_config, simulate_survey
-    from lasermap_cli.slam2d import profiler_start_pose, run_slam2d
-    from lasermap_cli.slam2d.mapping import occupancy_counts
+    from lasermap_cli.slam2d import base_trajectory, profiler_start_pose, run_slam2d
 
     t0 = time.perf_counter()
     survey = simulate_survey(
@@ -81,7 +81,9 @@ def main() -> None:
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     rss1 = _vm_hwm_mb()
     t0 = time.perf_counter()
-    hits, _, _ = occupancy_counts(scans, res.poses, resolution=0.05, scan_stride=2)
+    states, _ = profiler_occupancy(
+        scans[::2], base_trajectory(res.times, res.poses, T_bp), T_bp, resolution=0.05
+    )
     map_s = time.perf_counter() - t0
 
     result: dict[str, Any] = {
@@ -96,7 +98,7 @@ def main() -> None:
         "scans_per_s": round(len(scans) / wall, 1),
         "scans_per_cpu_s": round(len(scans) / cpu, 1),
         "map_wall_s": round(map_s, 2),
-        "map_cells": int(hits.size),
+        "map_cells": int(states.size),
         "peak_rss_mb": round(rss1, 1),
         "slam_rss_growth_mb": round(rss1 - rss0, 1),
         "simulate_s": round(sim_s, 1),
