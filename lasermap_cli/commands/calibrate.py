@@ -237,11 +237,9 @@ def _rig_from_log(opened: Any, base_frame: str) -> Any:
         topic = detect_topics(opened, require_scanner=False).profiler
         if topic is not None:
             for scan in opened.scans(topic):
-                frame = scan.frame_id
-                tf = opened.tf()
-                if frame and tf.can_transform(base_frame, frame):
-                    T = tf.lookup(base_frame, frame, None)
-                    sensors["profiler"] = SensorMount.from_matrix(frame, T, topic=topic)
+                T = opened.extrinsic(base_frame, scan.frame_id)
+                if T is not None:
+                    sensors["profiler"] = SensorMount.from_matrix(scan.frame_id, T, topic=topic)
                 break
     except LasermapError:
         pass

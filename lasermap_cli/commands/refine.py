@@ -74,18 +74,14 @@ def refine(
 
 def _scanner_extrinsic(opened: Any, rig: Any, base_frame: str, frame: str) -> Any:
     """``T_base_scanner``: the rig file's, else the log's tf; an error when neither has it."""
-    import numpy as np
 
     from lasermap_cli.errors import ConfigError
 
     if rig is not None and "scanner" in rig.sensors:
         return rig.sensors["scanner"].T_base_sensor, rig.sensors["scanner"].time_offset
-    if frame == base_frame:
-        return np.eye(4), 0.0
-    tf = opened.tf()
-    if frame and tf.can_transform(base_frame, frame):
-        static = tf.is_static(base_frame, frame)
-        return tf.lookup(base_frame, frame, None if static else opened.start), 0.0
+    T = opened.extrinsic(base_frame, frame)
+    if T is not None:
+        return T, 0.0
     raise ConfigError(
         f"no transform {base_frame} → {frame or '?'} in the log; pass --rig with a 'scanner' sensor"
     )

@@ -191,13 +191,9 @@ def _extrinsic(opened: Any, rig: Any, base_frame: str, frame: str, logger: Any) 
 
     if rig is not None and "profiler" in rig.sensors:
         return rig.sensors["profiler"].T_base_sensor
-    if frame == base_frame:
-        return np.eye(4)
-    tf = opened.tf()
-    if frame and tf.can_transform(base_frame, frame):
-        return tf.lookup(
-            base_frame, frame, None if tf.is_static(base_frame, frame) else opened.start
-        )
+    T = opened.extrinsic(base_frame, frame)
+    if T is not None:
+        return T
     logger.warning(
         "slam2d: no transform %s → %s in the log and no rig file; the profiler frame is the base",
         base_frame,

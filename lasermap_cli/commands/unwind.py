@@ -229,12 +229,12 @@ def open_sensor(opened: Log, rig_data: Rig | None, scanner_topic: str | None) ->
                     f"'{sensor_frame}'; pass --rig with an 'actuated' sensor"
                 )
             frame = parents[0]
-        if not frame or not tf.can_transform(base_frame, frame):
+        T = opened.extrinsic(base_frame, frame)
+        if T is None:
             raise StageError(
                 f"{opened.path.name}: no transform {base_frame} → {frame or '?'} in the log; "
                 "pass --rig with the sensor's extrinsic"
             )
-        T = tf.lookup(base_frame, frame, None if tf.is_static(base_frame, frame) else opened.start)
         extra: dict[str, Any] = {}
         if kind == "laserscan":
             extra = {"laser_frame": sensor_frame, "joint": "tilt_joint"}

@@ -29,6 +29,9 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from lasermap_cli.errors import LasermapError, LogError
 from lasermap_cli.io.messages import (
     PointTimeFormat,
@@ -619,6 +622,16 @@ class Log:
         if self._tf is None:
             self._tf = TransformBuffer(self.transforms())
         return self._tf
+
+    def extrinsic(self, base_frame: str, frame: str) -> NDArray[np.float64] | None:
+        """``T_base_frame`` from the log's tf: the static chain, else the transform at the log's
+        start; identity when the frames are the same; None when the tree does not link them."""
+        if frame == base_frame:
+            return np.eye(4)
+        tf = self.tf()
+        if not frame or not tf.can_transform(base_frame, frame):
+            return None
+        return tf.lookup(base_frame, frame, None if tf.is_static(base_frame, frame) else self.start)
 
 
 def _detect_on(msg: Any) -> PointTimeFormat:
