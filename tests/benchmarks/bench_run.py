@@ -85,7 +85,7 @@ def _accuracy(evaluation: dict[str, Any]) -> dict[str, Any]:
     for name, part in evaluation.get("clouds", {}).items():
         if part.get("status") == "ok":
             out[name] = {
-                k: part.get(k) for k in ("rms_m", "inlier_rms_m", "median_m", "within_2cm")
+                k: part.get(k) for k in ("rms_m", "inlier_rms_m", "median_m", "within_0.02m")
             }
     return out
 
