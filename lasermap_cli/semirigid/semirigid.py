@@ -78,6 +78,38 @@ class IterationStats:
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
 
+    @classmethod
+    def measure(
+        cls,
+        stage: str,
+        iteration: int,
+        *,
+        links: int,
+        pairs: int,
+        ground_pairs: int,
+        residuals: NDArray[np.float64],
+        robust_scale_m: float,
+        weights: NDArray[np.float64],
+        twists: NDArray[np.float64],
+        started: float,
+    ) -> IterationStats:
+        """The figures of an iteration from its residuals, robust weights and pose steps."""
+        step_m, step_deg = _max_step(twists)
+        return cls(
+            stage,
+            iteration,
+            links,
+            pairs,
+            ground_pairs,
+            float(np.sqrt(np.mean(residuals**2))) if len(residuals) else 0.0,
+            robust_scale_m,
+            float(weights.mean()) if len(weights) else 1.0,
+            float((weights < 0.5).mean()) if len(weights) else 0.0,
+            step_m,
+            step_deg,
+            time.perf_counter() - started,
+        )
+
 
 @dataclass(frozen=True)
 class RefineResult:
@@ -366,26 +398,23 @@ def refine_trajectory(
             xi_sec = xi_sec[: len(reps)]
         xi = spread_section_twists(xi_sec, reps, n_nodes)
         R, t = apply_twists(R, t, xi)
-        step_m, step_deg = _max_step(xi_sec)
-        stats = IterationStats(
+        stats = IterationStats.measure(
             "sections",
             it,
-            len(links.lo),
-            len(ia),
-            n_ground,
-            float(np.sqrt(np.mean(dist**2))) if len(dist) else 0.0,
-            scale,
-            float(w.mean()) if len(w) else 1.0,
-            float((w < 0.5).mean()) if len(w) else 0.0,
-            step_m,
-            step_deg,
-            time.perf_counter() - clock,
+            links=len(links.lo),
+            pairs=len(ia),
+            ground_pairs=n_ground,
+            residuals=dist,
+            robust_scale_m=scale,
+            weights=w,
+            twists=xi_sec,
+            started=clock,
         )
         history.append(stats)
         logger.debug("refine %s", stats)
         if progress is not None:
             progress(1)
-        if step_m < tolerance_m and step_deg < tolerance_deg:
+        if stats.max_step_m < tolerance_m and stats.max_step_deg < tolerance_deg:
             break
 
     # --- step 2: semi-rigid optimisation over every slice pose
@@ -434,26 +463,23 @@ def refine_trajectory(
             floor_z += float(xi[-1, 2]) if floor_height is None else 0.0
             xi = xi[:n_nodes]
         R, t = apply_twists(R, t, xi)
-        step_m, step_deg = _max_step(xi)
-        stats = IterationStats(
+        stats = IterationStats.measure(
             "semirigid",
             it,
-            len(links.lo),
-            len(ia),
-            n_ground,
-            float(np.sqrt(np.mean(r0**2))) if len(r0) else 0.0,
-            scale,
-            float(rw.mean()) if len(rw) else 1.0,
-            float((rw < 0.5).mean()) if len(rw) else 0.0,
-            step_m,
-            step_deg,
-            time.perf_counter() - clock,
+            links=len(links.lo),
+            pairs=len(ia),
+            ground_pairs=n_ground,
+            residuals=r0,
+            robust_scale_m=scale,
+            weights=rw,
+            twists=xi,
+            started=clock,
         )
         history.append(stats)
         logger.debug("refine %s", stats)
         if progress is not None:
             progress(1)
-        if step_m < tolerance_m and step_deg < tolerance_deg:
+        if stats.max_step_m < tolerance_m and stats.max_step_deg < tolerance_deg:
             converged = True
             break
 
