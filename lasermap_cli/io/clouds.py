@@ -272,32 +272,29 @@ def _las_scale_offset(xyz: NDArray[np.float64]) -> tuple[NDArray[np.float64], ND
     return scales, offsets
 
 
-def _write_las(
-    tmp: Path,
-    cloud: Cloud,
+def _las_header(
+    scales: NDArray[np.float64],
+    offsets: NDArray[np.float64],
     fields: tuple[str, ...],
+    *,
+    intensity_scale: float,
+    slice_extra: bool,
     extras: Extras,
-    chunk_points: int,
-    progress: Progress | None,
-    compress: bool,
-) -> None:
+) -> tuple[Any, list[str]]:
+    """LAS 1.4 header (point format 6, 7 with RGB) with the field scaling in a lasermap VLR;
+    also the names of the ``extras`` columns it carries."""
     import laspy
 
     rgb = all(c in extras for c in ("red", "green", "blue"))
     header = laspy.LasHeader(
         point_format=LAS_POINT_FORMAT_RGB if rgb else LAS_POINT_FORMAT, version="1.4"
     )
-    scales, offsets = _las_scale_offset(cloud.xyz)
     header.scales = scales
     header.offsets = offsets
     header.generating_software = "lasermap"
     header.system_identifier = "lasermap export"
     standard = set(header.point_format.dimension_names)
-    i_scale = las_intensity_scale(cloud.intensity) if "intensity" in fields else 1.0
-    wraps = "slice" in fields and (
-        int(cloud.slice_index.min()) < 0 or int(cloud.slice_index.max()) > 65535
-    )
-    if wraps:
+    if slice_extra:
         header.add_extra_dim(laspy.ExtraBytesParams("slice", "int64", "scanner slice index"))
     if "beam" in fields:
         header.add_extra_dim(laspy.ExtraBytesParams("beam", "int32", "point index in its slice"))
@@ -311,12 +308,12 @@ def _write_las(
         header.add_extra_dim(laspy.ExtraBytesParams(name, values.dtype.str.lstrip("<>|=")))
         extra_names.append(name)
     meta = {
-        "intensity_scale": i_scale,
+        "intensity_scale": intensity_scale,
         "intensity": "las = round(intensity * intensity_scale), clipped to [0, 65535]",
         "gps_time": "log time in seconds",
         "point_source_id": "scanner slice index mod 65536",
-        "xyz_scale_m": [float(s) for s in scales],
-        "xyz_offset_m": [float(o) for o in offsets],
+        "xyz_scale_m": [float(v) for v in scales],
+        "xyz_offset_m": [float(v) for v in offsets],
         "fields": list(fields),
         "extras": extra_names,
     }
@@ -328,35 +325,83 @@ def _write_las(
             record_data=json.dumps(meta).encode(),
         )
     )
-    n = len(cloud)
-    backend = laspy.LazBackend.LazrsParallel if compress else None
-    kwargs: dict[str, Any] = {"laz_backend": backend} if compress else {}
-    with laspy.open(tmp, mode="w", header=header, do_compress=compress, **kwargs) as writer:
-        for part in _chunks(n, chunk_points):
-            m = part.stop - part.start
-            record = laspy.ScaleAwarePointRecord.zeros(m, header=header)
-            xyz = cloud.xyz[part]
-            record.X = np.round((xyz[:, 0] - offsets[0]) / scales[0]).astype(np.int32)
-            record.Y = np.round((xyz[:, 1] - offsets[1]) / scales[1]).astype(np.int32)
-            record.Z = np.round((xyz[:, 2] - offsets[2]) / scales[2]).astype(np.int32)
-            record.return_number = np.ones(m, np.uint8)
-            record.number_of_returns = np.ones(m, np.uint8)
-            if "intensity" in fields:
-                value = np.round(cloud.intensity[part].astype(np.float64) * i_scale)
-                record.intensity = np.clip(value, 0, 65535).astype(np.uint16)
-            if "time" in fields:
-                record.gps_time = cloud.time[part]
-            if "slice" in fields:
-                record.point_source_id = (cloud.slice_index[part] % 65536).astype(np.uint16)
-                if wraps:
-                    record["slice"] = cloud.slice_index[part]
-            if "beam" in fields:
-                record["beam"] = cloud.beam_index[part]
-            for name in extra_names:
-                record[name] = extras[name][part]
+    return header, extra_names
+
+
+def _las_record(
+    header: Any,
+    cloud: Cloud,
+    fields: tuple[str, ...],
+    *,
+    intensity_scale: float,
+    slice_extra: bool,
+    extras: Extras,
+) -> Any:
+    """The LAS point record of ``cloud`` (and its ``extras`` columns) under ``header``."""
+    import laspy
+
+    m = len(cloud)
+    record = laspy.ScaleAwarePointRecord.zeros(m, header=header)
+    for axis, name in enumerate("XYZ"):
+        value = np.round((cloud.xyz[:, axis] - header.offsets[axis]) / header.scales[axis])
+        if m and np.abs(value).max() >= 2**31:
+            raise ExportError("points lie over 214 km from the LAS offset")
+        record[name] = value.astype(np.int32)
+    record.return_number = np.ones(m, np.uint8)
+    record.number_of_returns = np.ones(m, np.uint8)
+    if "intensity" in fields:
+        value = np.round(cloud.intensity.astype(np.float64) * intensity_scale)
+        record.intensity = np.clip(value, 0, 65535).astype(np.uint16)
+    if "time" in fields:
+        record.gps_time = cloud.time
+    if "slice" in fields:
+        record.point_source_id = (cloud.slice_index % 65536).astype(np.uint16)
+        if slice_extra:
+            record["slice"] = cloud.slice_index
+    if "beam" in fields:
+        record["beam"] = cloud.beam_index
+    for name, values in extras.items():
+        record[name] = values
+    return record
+
+
+def _open_las(path: Path, header: Any, compress: bool) -> Any:
+    import laspy
+
+    kwargs: dict[str, Any] = {"laz_backend": _laz_backend()} if compress else {}
+    return laspy.open(path, mode="w", header=header, do_compress=compress, **kwargs)
+
+
+def _write_las(
+    tmp: Path,
+    cloud: Cloud,
+    fields: tuple[str, ...],
+    extras: Extras,
+    chunk_points: int,
+    progress: Progress | None,
+    compress: bool,
+) -> None:
+    scales, offsets = _las_scale_offset(cloud.xyz)
+    i_scale = las_intensity_scale(cloud.intensity) if "intensity" in fields else 1.0
+    wraps = "slice" in fields and (
+        int(cloud.slice_index.min()) < 0 or int(cloud.slice_index.max()) > 65535
+    )
+    header, extra_names = _las_header(
+        scales, offsets, fields, intensity_scale=i_scale, slice_extra=wraps, extras=extras
+    )
+    with _open_las(tmp, header, compress) as writer:
+        for part in _chunks(len(cloud), chunk_points):
+            record = _las_record(
+                header,
+                cloud.select(np.arange(part.start, part.stop)),
+                fields,
+                intensity_scale=i_scale,
+                slice_extra=wraps,
+                extras={name: extras[name][part] for name in extra_names},
+            )
             writer.write_points(record)
             if progress is not None:
-                progress(m)
+                progress(part.stop - part.start)
 
 
 def _read_las(path: Path, chunk_points: int = 2_000_000) -> tuple[Cloud, Extras]:
@@ -902,8 +947,6 @@ class CloudWriter:
         self._handle: Any = None
         self._las: Any = None
         self._header: Any = None
-        self._offsets: NDArray[np.float64] | None = None
-        self._scales: NDArray[np.float64] | None = None
         self._ply_dtype: np.dtype[Any] | None = None
         self._ply_count_at = 0
         self._gathered: list[Cloud] = []
@@ -964,73 +1007,31 @@ class CloudWriter:
         self.points += len(cloud)
 
     def _write_las_chunk(self, cloud: Cloud) -> None:
-        import laspy
-
+        slice_extra = "slice" in self.fields and self.slice_extra
         if self._las is None:
-            header = laspy.LasHeader(point_format=LAS_POINT_FORMAT, version="1.4")
-            scales, offsets = _las_scale_offset(cloud.xyz)
-            scales = np.full(3, LAS_SCALE)
-            header.scales, header.offsets = scales, offsets
-            header.generating_software = "lasermap"
-            header.system_identifier = "lasermap export"
+            _, offsets = _las_scale_offset(cloud.xyz)
             if self.intensity_scale is None:
                 scale = las_intensity_scale(cloud.intensity)
                 self.intensity_scale = scale if scale == 1.0 else scale / 2.0
-            wraps = "slice" in self.fields and self.slice_extra
-            if wraps:
-                header.add_extra_dim(
-                    laspy.ExtraBytesParams("slice", "int64", "scanner slice index")
-                )
-            if "beam" in self.fields:
-                header.add_extra_dim(
-                    laspy.ExtraBytesParams("beam", "int32", "point index in its slice")
-                )
-            meta = {
-                "intensity_scale": self.intensity_scale,
-                "intensity": "las = round(intensity * intensity_scale), clipped to [0, 65535]",
-                "gps_time": "log time in seconds",
-                "point_source_id": "scanner slice index mod 65536",
-                "xyz_scale_m": [float(s) for s in scales],
-                "xyz_offset_m": [float(o) for o in offsets],
-                "fields": list(self.fields),
-                "extras": [],
-            }
-            header.vlrs.append(
-                laspy.VLR(
-                    user_id=_VLR_USER,
-                    record_id=_VLR_RECORD,
-                    description="lasermap field scaling",
-                    record_data=json.dumps(meta).encode(),
-                )
+            self._header, _ = _las_header(
+                np.full(3, LAS_SCALE),
+                offsets,
+                self.fields,
+                intensity_scale=self.intensity_scale,
+                slice_extra=slice_extra,
+                extras={},
             )
-            compress = self.format == "laz"
-            kwargs: dict[str, Any] = {"laz_backend": _laz_backend()} if compress else {}
-            self._las = laspy.open(
-                self._tmp, mode="w", header=header, do_compress=compress, **kwargs
-            )
-            self._header, self._scales, self._offsets = header, scales, offsets
-        assert self._scales is not None and self._offsets is not None
-        m = len(cloud)
-        record = laspy.ScaleAwarePointRecord.zeros(m, header=self._header)
-        for axis, name in enumerate("XYZ"):
-            value = np.round((cloud.xyz[:, axis] - self._offsets[axis]) / self._scales[axis])
-            if np.abs(value).max() >= 2**31:
-                raise ExportError(f"{self.path}: points lie over 214 km from the first chunk's")
-            record[name] = value.astype(np.int32)
-        record.return_number = np.ones(m, np.uint8)
-        record.number_of_returns = np.ones(m, np.uint8)
-        if "intensity" in self.fields:
-            assert self.intensity_scale is not None
-            value = np.round(cloud.intensity.astype(np.float64) * self.intensity_scale)
-            record.intensity = np.clip(value, 0, 65535).astype(np.uint16)
-        if "time" in self.fields:
-            record.gps_time = cloud.time
-        if "slice" in self.fields:
-            record.point_source_id = (cloud.slice_index % 65536).astype(np.uint16)
-            if self.slice_extra:
-                record["slice"] = cloud.slice_index
-        if "beam" in self.fields:
-            record["beam"] = cloud.beam_index
+            assert self._tmp is not None
+            self._las = _open_las(self._tmp, self._header, self.format == "laz")
+        assert self.intensity_scale is not None
+        record = _las_record(
+            self._header,
+            cloud,
+            self.fields,
+            intensity_scale=self.intensity_scale,
+            slice_extra=slice_extra,
+            extras={},
+        )
         self._las.write_points(record)
 
     def _write_ply_chunk(self, cloud: Cloud) -> None:
