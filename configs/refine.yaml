@@ -21,12 +21,17 @@ match_distance: 0.25     # pair distance of the sections, m
 semirigid_iterations: 10 # outer iterations, re-pairing each time (stops early when converged)
 semirigid_voxel: 0.1     # voxel of each slice's own points, m (more points: slower, steadier)
 semirigid_match_distance: 0.1 # pair distance, m
-smooth_translation: 0.01 # σ of the correction's random walk between consecutive slices, m/√s;
-                         # higher follows the gait more freely but fits more noise
-smooth_rotation_deg: 0.3 # its rotation σ, deg/√s
+# σ of the correction's random walk between consecutive slices, per map axis: the planar
+# SLAM fixes x, y and yaw well; the gait's bob, sway and nod need freedom in z, roll and pitch
+# (higher follows the gait more freely but fits more noise)
+smooth_horizontal: 0.01  # x, y, m/√s
+smooth_vertical: 0.03    # z, m/√s
+smooth_yaw_deg: 0.3      # rotation about z, deg/√s
+smooth_tilt_deg: 1.0     # rotations about x and y (roll, pitch), deg/√s
 prior_translation: 0.05  # σ holding each rig position near the input trajectory, m (0: off)
 normal_neighbours: 10    # neighbours of a normal estimate (same time block)
-min_planarity: 0.95      # flatness needed at a pair's target point (1 − 3λmin/Σλ)
+min_planarity: 0.7       # flatness needed at a pair's target: (λ₂ − λ₃)/λ₁ of its neighbourhood
+                         # (1 flat; a single scan line or a blob scores low)
 robust_kernel: cauchy    # M-estimator on point pairs: none | huber | cauchy (people walking by)
 robust_c: 1.5            # kernel constant in robust σ (1.4826·MAD of the residuals)
 min_sigma: 0.003         # lower bound of that σ, m
@@ -40,5 +45,7 @@ floor_height: null       # map z of the floor; null: estimated, then refined wit
 # --- convergence and resources
 tolerance_m: 0.0002      # stop when no pose moves more than this in an iteration, m
 tolerance_deg: 0.005     # … and none turns more than this, deg
+rms_tolerance: 0.03      # … or when an iteration lowered the pair RMS by less than this fraction
+solver_tolerance: 0.0001 # relative residual at which the conjugate-gradient solve stops
 workers: -1              # k-d tree query threads (-1: all cores)
 figure_points: 400000    # points drawn in the before/after PNGs

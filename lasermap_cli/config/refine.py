@@ -30,17 +30,19 @@ class RefineConfig(StageConfig):
     semirigid_iterations: int = Field(10, ge=0, description="outer iterations (re-pairing)")
     semirigid_voxel: float = Field(0.1, gt=0, description="voxel of each slice's points, m")
     semirigid_match_distance: float = Field(0.1, gt=0, description="pair distance, m")
-    smooth_translation: float = Field(
-        0.01, gt=0, description="σ of the correction's random walk between slices, m/√s"
+    smooth_horizontal: float = Field(
+        0.01, gt=0, description="σ of the correction's random walk in x, y, m/√s"
     )
-    smooth_rotation_deg: float = Field(
-        0.3, gt=0, description="σ of the correction's rotation random walk, deg/√s"
-    )
+    smooth_vertical: float = Field(0.03, gt=0, description="… in z, m/√s")
+    smooth_yaw_deg: float = Field(0.3, gt=0, description="… of its rotation about z, deg/√s")
+    smooth_tilt_deg: float = Field(1.0, gt=0, description="… about x and y, deg/√s")
     prior_translation: float = Field(
         0.05, ge=0, description="σ holding each rig position near the input trajectory, m (0: off)"
     )
     normal_neighbours: int = Field(10, ge=3, description="neighbours of a normal estimate")
-    min_planarity: float = Field(0.95, ge=0, le=1, description="flatness needed at a pair's target")
+    min_planarity: float = Field(
+        0.7, ge=0, le=1, description="flatness (λ₂ − λ₃)/λ₁ needed at a pair's target"
+    )
     robust_kernel: Literal["none", "huber", "cauchy"] = Field(
         "cauchy", description="M-estimator of the pair residuals"
     )
@@ -56,5 +58,11 @@ class RefineConfig(StageConfig):
     # convergence and resources
     tolerance_m: float = Field(2e-4, gt=0, description="stop when no pose moves more, m")
     tolerance_deg: float = Field(0.005, gt=0, description="… and no pose turns more, deg")
+    rms_tolerance: float = Field(
+        0.03, ge=0, lt=1, description="… or when the pair RMS fell by less than this fraction"
+    )
+    solver_tolerance: float = Field(
+        1e-4, gt=0, lt=1, description="relative residual ending the CG solve"
+    )
     workers: int = Field(-1, description="k-d tree query threads (-1: all cores)")
     figure_points: int = Field(400_000, ge=1000, description="points drawn in the PNG previews")

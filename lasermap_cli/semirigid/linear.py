@@ -177,7 +177,14 @@ class NormalEquations:
         pre = LinearOperator(
             H.shape, matvec=lambda v: cho_solve_banded((factor, False), v), dtype=np.float64
         )
-        x, info = cg(H.tocsr(), b, M=pre, rtol=rtol, maxiter=maxiter)
+        steps = 0
+
+        def count(_: F64) -> None:
+            nonlocal steps
+            steps += 1
+
+        x, info = cg(H.tocsr(), b, M=pre, rtol=rtol, maxiter=maxiter, callback=count)
+        logger.debug("semi-rigid solve: %d unknowns, %d CG iterations", len(b), steps)
         if info != 0:
             logger.warning("semi-rigid solve: CG stopped after %d iterations unconverged", maxiter)
         return np.asarray(x, dtype=np.float64).reshape(self.n, 6)

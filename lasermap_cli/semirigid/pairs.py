@@ -1,11 +1,11 @@
 """Closest-point pairs between points recorded far apart in time, and local surface normals.
 
 Pairs are only formed between points at least ``min_separation`` seconds apart (Elseberg et
-al. 2013: points of the same sweep carry no information about the trajectory error). Time is cut
-into blocks of that length; for each bit of the block number the points are split in two sets,
-and each set queries a k-d tree of the other. Any two blocks differ in some bit, so every pair of
-far-apart points is reachable while a point's own, densely sampled sweep never crowds the
-neighbour lists.
+al. 2013: points of the same sweep carry no information about the trajectory error). One k-d
+tree holds the candidate partners (all points, or e.g. those on flat patches); each point's ``k`` nearest neighbours are searched and the nearest one far
+enough in time is its partner. Where all ``k`` lie within the match distance but none is far
+enough (a point's own densely sampled sweep crowds the list), the search is repeated for those
+points with four times as many neighbours — so the result is the exact nearest far partner.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-__all__ = ["closest_pairs", "estimate_normals", "time_blocks"]
+__all__ = ["closest_pairs", "estimate_normals", "neighbourhoods", "time_blocks"]
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -33,65 +33,74 @@ def closest_pairs(
     *,
     max_distance: float,
     min_separation: float,
-    neighbours: int = 4,
+    targets: I64 | None = None,
+    neighbours: int = 16,
+    max_neighbours: int = 1024,
     workers: int = -1,
 ) -> tuple[I64, I64, F64]:
     """For each point its closest partner within ``max_distance`` recorded at least
-    ``min_separation`` s apart: ``(index_a, index_b, distance)`` (points without one left out)."""
+    ``min_separation`` s apart: ``(index_a, index_b, distance)`` (points without one left out).
+
+    ``targets``: indices of the points that may be partners (default all); ``index_b`` then
+    indexes ``targets``. ``neighbours``: the first search's list length, grown ×4 for crowded
+    points up to ``max_neighbours`` (beyond it a crowded point is left without a partner)."""
     n = len(points)
+    pool = np.arange(n) if targets is None else np.asarray(targets, np.int64)
+    m = len(pool)
+    if n == 0 or m == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    tree = cKDTree(points[pool])
+    pool_times = times[pool]
     best = np.full(n, np.inf)
     partner = np.full(n, -1, np.int64)
-    if n < 2:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
-    blocks = time_blocks(times, min_separation)
-    bits = max(int(blocks.max()).bit_length(), 1) if blocks.max() > 0 else 0
-    for bit in range(bits):
-        side = (blocks >> bit) & 1
-        for s in (0, 1):
-            query = np.flatnonzero(side == s)
-            target = np.flatnonzero(side != s)
-            if len(query) == 0 or len(target) == 0:
-                continue
-            tree = cKDTree(points[target])
-            k = min(neighbours, len(target))
-            dist, idx = tree.query(
-                points[query], k=k, distance_upper_bound=max_distance, workers=workers
-            )
-            dist = dist.reshape(len(query), k)
-            idx = idx.reshape(len(query), k)
-            found = np.isfinite(dist)
-            cand = np.where(found, target[np.minimum(idx, len(target) - 1)], -1)
-            far = found & (np.abs(times[cand] - times[query][:, None]) >= min_separation)
-            dist = np.where(far, dist, np.inf)
-            j = np.argmin(dist, axis=1)
-            d = dist[np.arange(len(query)), j]
-            better = d < best[query]
-            best[query[better]] = d[better]
-            partner[query[better]] = cand[np.arange(len(query)), j][better]
+    query = np.arange(n)
+    k = neighbours
+    while len(query):
+        k = min(k, m)
+        dist, idx = tree.query(
+            points[query], k=k, distance_upper_bound=max_distance, workers=workers
+        )
+        dist, idx = dist.reshape(len(query), k), idx.reshape(len(query), k)
+        found = np.isfinite(dist)
+        cand = np.where(found, idx, 0)
+        far = found & (np.abs(pool_times[cand] - times[query][:, None]) >= min_separation)
+        hit = far.any(axis=1)
+        j = np.argmax(far, axis=1)  # the nearest far neighbour (lists are sorted by distance)
+        rows = np.flatnonzero(hit)
+        best[query[rows]] = dist[rows, j[rows]]
+        partner[query[rows]] = cand[rows, j[rows]]
+        crowded = ~hit & found[:, -1]
+        if k >= min(max_neighbours, m):
+            break
+        query = query[crowded]
+        k *= 4
     ok = np.flatnonzero(partner >= 0)
     return ok.astype(np.int64), partner[ok], best[ok]
 
 
-def estimate_normals(
-    points: F64, groups: I64, *, neighbours: int = 10, workers: int = -1
-) -> tuple[F64, F64]:
-    """Unit normals and planarity (1 − 3·λ_min/Σλ, 1 = flat) from the ``neighbours`` closest
-    points of the same group (e.g. the same time block, so that misaligned passes don't mix)."""
-    normals = np.zeros_like(points)
-    planarity = np.zeros(len(points))
+def neighbourhoods(points: F64, groups: I64, *, neighbours: int = 10, workers: int = -1) -> I64:
+    """Indices (n, k) of each point's ``k`` nearest points of the same group (e.g. the same
+    time block, so that misaligned passes don't mix); groups smaller than ``k`` repeat their
+    farthest member. Computed once: inside a block the refinement moves points almost rigidly."""
+    index = np.zeros((len(points), max(neighbours, 1)), np.int64)
     order = np.argsort(groups, kind="stable")
     cuts = np.flatnonzero(np.diff(groups[order])) + 1
     for members in np.split(order, cuts):
-        if len(members) < 3:
-            continue
-        local = points[members]
         k = min(neighbours, len(members))
-        _, idx = cKDTree(local).query(local, k=k, workers=workers)
-        nb = local[idx]  # (m, k, 3)
-        centred = nb - nb.mean(axis=1, keepdims=True)
-        cov = np.einsum("mki,mkj->mij", centred, centred) / k
-        values, vectors = np.linalg.eigh(cov)
-        normals[members] = vectors[:, :, 0]
-        total = np.maximum(values.sum(axis=1), 1e-18)
-        planarity[members] = 1.0 - 3.0 * values[:, 0] / total
-    return normals, planarity
+        _, idx = cKDTree(points[members]).query(points[members], k=k, workers=workers)
+        idx = np.asarray(idx, np.int64).reshape(len(members), k)
+        index[members] = members[np.pad(idx, ((0, 0), (0, neighbours - k)), mode="edge")]
+    return index
+
+
+def estimate_normals(points: F64, neighbourhood: I64) -> tuple[F64, F64]:
+    """Unit normals and planarity ``(λ₂ − λ₃)/λ₁`` (eigenvalues λ₁ ≥ λ₂ ≥ λ₃ of the
+    neighbourhood's covariance; 1 = a flat patch, 0 = a line or a blob — a line of points, such
+    as one scan line, would give any normal about itself) from the points ``neighbourhood``
+    (n, k) indexes."""
+    nb = points[neighbourhood]  # (n, k, 3)
+    centred = nb - nb.mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", centred, centred)
+    values, vectors = np.linalg.eigh(cov)
+    planarity = (values[:, 1] - values[:, 0]) / np.maximum(values[:, 2], 1e-18)
+    return vectors[:, :, 0], planarity

@@ -38,7 +38,11 @@ def voxel_subsample(points: F64, groups: I64, voxel: float) -> I64:
     ] + cells[:, 2]
     offset = scaled - cells - 0.5
     d2 = np.einsum("ij,ij->i", offset, offset)  # in [0, 0.75]
-    order = np.lexsort((d2, key))
+    if int(key.max()) < np.iinfo(np.int64).max >> 11:
+        # one sort of the cell key with the (quantised) distance to the centre below it
+        order = np.argsort((key << 10) | np.minimum(d2 * 1365, 1023).astype(np.int64))
+    else:
+        order = np.lexsort((d2, key))
     first = np.ones(len(order), bool)
     first[1:] = key[order[1:]] != key[order[:-1]]
     return np.sort(order[first]).astype(np.int64)

@@ -7,11 +7,14 @@ scanning platforms", Remote Sensing 5(11), 2013. Two steps:
 1. (optional) globally consistent scan matching (LUM, `consistent.lum_links`) over sections of
    ~100 slices treated rigidly, their corrections spread linearly to the slices in between;
 2. the semi-rigid solve over every slice: point-to-plane terms between closest points recorded
-   at least ``min_separation`` apart, terms between consecutive slices that keep their original
-   relative motion (a random walk of the correction, σ·√Δt, about the rig), a weak prior holding
-   each rig position near the input trajectory, and a horizontal floor plane (an extra node whose
-   height is free) that every slice links to. Block-tridiagonal plus links, solved by a sparse
-   factorisation (`linear`), re-paired in an outer loop until the steps become negligible.
+   at least ``min_separation`` apart (the target on a flat patch of its own pass), terms between
+   consecutive slices that keep their original relative motion (a random walk of the
+   correction, σ·√Δt about the rig, σ per axis: tight in x, y, yaw, which the planar SLAM got
+   right, loose in z, roll, pitch, which the gait moves), a weak prior holding each rig position
+   near the input trajectory, and a horizontal floor plane (an extra node whose height is free)
+   that every slice links to. Block-tridiagonal plus links, solved by preconditioned conjugate
+   gradients (`linear`), re-paired in an outer loop until the steps become negligible or the
+   pair RMS stops falling.
 
 The unknowns are corrections ``C_i`` (rigid motions of the map) per slice: the refined pose is
 ``T_i = C_i · T0_i``. A point keeps the input trajectory interpolated at its own time (the motion
@@ -35,7 +38,12 @@ from lasermap_cli.errors import StageError
 from lasermap_cli.semirigid.consistent import lum_links
 from lasermap_cli.semirigid.ground import estimate_floor_height, floor_candidates
 from lasermap_cli.semirigid.linear import NormalEquations, link_terms, point_jacobians
-from lasermap_cli.semirigid.pairs import closest_pairs, estimate_normals, time_blocks
+from lasermap_cli.semirigid.pairs import (
+    closest_pairs,
+    estimate_normals,
+    neighbourhoods,
+    time_blocks,
+)
 from lasermap_cli.semirigid.poses import apply_twists, correction_steps, interpolate_points
 from lasermap_cli.semirigid.robust import RobustKernel, robust_scale, robust_weights
 from lasermap_cli.semirigid.sections import (
@@ -158,30 +166,16 @@ def _local_steps(R: F64, t: F64, pivots: F64) -> tuple[F64, F64]:
     return d, A
 
 
-def _weights(n: int, var_t: F64, var_r: F64) -> F64:
-    return np.concatenate(
-        [np.repeat((1.0 / var_t)[:, None], 3, 1), np.repeat((1.0 / var_r)[:, None], 3, 1)], 1
-    ).reshape(n, 6)
-
-
-def _chain(
-    eq: NormalEquations,
-    R: F64,
-    t: F64,
-    pivots: F64,
-    dt: F64,
-    sigma_translation: float,
-    sigma_rotation: float,
-) -> None:
+def _chain(eq: NormalEquations, R: F64, t: F64, pivots: F64, dt: F64, sigma: F64) -> None:
     """Terms keeping consecutive nodes' original relative motion: ``e_iᵀ Λ_i e_i`` with
     ``e_i = A_i(ξ_{i+1} − ξ_i) + d_i``, ``Λ_i = diag(1/(σ²Δt_i))`` (a random walk of the
-    correction), both taken about the rig position (`_local_steps`)."""
+    correction, ``σ`` per map axis: x, y, z, then rotations about x, y, z), both taken about
+    the rig position (`_local_steps`)."""
     n = len(dt)
     if n == 0:
         return
     d, A = _local_steps(R, t, pivots)
-    dt = np.maximum(dt, 1e-6)
-    lam = _weights(n, sigma_translation**2 * dt, sigma_rotation**2 * dt)
+    lam = 1.0 / (np.maximum(dt, 1e-6)[:, None] * np.asarray(sigma, np.float64) ** 2)
     info = np.einsum("nki,nk,nkj->nij", A, lam, A)
     grad = -np.einsum("nki,nk,nk->ni", A, lam, d)
     lo = np.arange(n, dtype=np.int64)
@@ -249,10 +243,12 @@ def refine_trajectory(
     semirigid_iterations: int = 10,
     semirigid_voxel: float = 0.1,
     semirigid_match_distance: float = 0.1,
-    smooth_translation: float = 0.01,
-    smooth_rotation_deg: float = 0.3,
+    smooth_horizontal: float = 0.01,
+    smooth_vertical: float = 0.03,
+    smooth_yaw_deg: float = 0.3,
+    smooth_tilt_deg: float = 1.0,
     normal_neighbours: int = 10,
-    min_planarity: float = 0.95,
+    min_planarity: float = 0.7,
     robust_kernel: RobustKernel = "cauchy",
     robust_c: float = 1.5,
     min_sigma: float = 0.003,
@@ -263,6 +259,8 @@ def refine_trajectory(
     prior_translation: float = 0.05,
     tolerance_m: float = 2e-4,
     tolerance_deg: float = 0.005,
+    rms_tolerance: float = 0.03,
+    solver_tolerance: float = 1e-4,
     workers: int = -1,
     progress: Callable[[int], None] | None = None,
 ) -> RefineResult:
@@ -292,12 +290,17 @@ def refine_trajectory(
     R = np.repeat(np.eye(3)[None], n_nodes, axis=0)
     t = np.zeros((n_nodes, 3))
     dt_nodes = np.diff(node_times)
-    sigma_rot = np.radians(smooth_rotation_deg)
+    tilt, yaw = np.radians(smooth_tilt_deg), np.radians(smooth_yaw_deg)
+    smooth = np.array([smooth_horizontal, smooth_horizontal, smooth_vertical, tilt, tilt, yaw])
 
     # --- points: subsample per section and voxel (each pass keeps its own sample)
     world = interpolate_points(node_times, R0, t0, times, points_base)
     section_group = node_of_point // max(section_every, 1)
-    sel_sec = voxel_subsample(world, section_group, section_voxel)
+    sel_sec = (
+        voxel_subsample(world, section_group, section_voxel)
+        if section_iterations > 0
+        else np.zeros(0, np.int64)
+    )
     sel_sr = voxel_subsample(world, node_of_point, semirigid_voxel)
     gauge: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
 
@@ -386,13 +389,12 @@ def refine_trajectory(
             t[reps],
             t0[reps][:-1],
             np.diff(node_times[reps]),
-            smooth_translation,
-            sigma_rot,
+            smooth,
         )
         if prior_translation > 0:
             _position_prior(eq, R[reps], t[reps], t0[reps], prior_translation)
         _gauge(eq, gauge)
-        xi_sec = eq.solve()
+        xi_sec = eq.solve(rtol=solver_tolerance)
         if floor_z is not None:
             floor_z += float(xi_sec[-1, 2]) if floor_height is None else 0.0
             xi_sec = xi_sec[: len(reps)]
@@ -418,7 +420,16 @@ def refine_trajectory(
             break
 
     # --- step 2: semi-rigid optimisation over every slice pose
-    blocks_sr = time_blocks(tm_sr, min_separation)
+    # a pair's target must lie on a flat patch of its own pass (neighbourhoods fixed at the
+    # start: inside a time block the refinement moves points almost rigidly; their flatness
+    # is re-evaluated, as the gait's deformation of a block is taken out)
+    around = neighbourhoods(
+        place(q_sr, nd_sr),
+        time_blocks(tm_sr, min_separation),
+        neighbours=normal_neighbours,
+        workers=workers,
+    )
+    previous_rms: float | None = None
     for it in range(semirigid_iterations):
         clock = time.perf_counter()
         world = place(q_sr, nd_sr)
@@ -429,11 +440,15 @@ def refine_trajectory(
             min_separation=min_separation,
             workers=workers,
         )
-        normals, planarity = estimate_normals(
-            world, blocks_sr, neighbours=normal_neighbours, workers=workers
-        )
-        flat = planarity[ib] >= min_planarity
-        ia, ib = ia[flat], ib[flat]
+        normals, planarity = estimate_normals(world, around)
+        flat = planarity >= min_planarity
+        ia, ib = ia[flat[ib]], ib[flat[ib]]
+        g = np.zeros(0, np.int64)
+        if floor_z is not None:
+            rig = place(rig_sr, nd_sr)
+            cand = floor_candidates(world, rig, radius=ground_radius, below=ground_below)
+            cand &= np.abs(world[:, 2] - floor_z) < semirigid_match_distance
+            g = np.flatnonzero(cand & flat & (np.abs(normals[:, 2]) > 0.9))
         nb = normals[ib]
         r0 = np.einsum("ij,ij->i", nb, world[ia] - world[ib])
         scale = robust_scale(r0, floor=min_sigma)
@@ -442,23 +457,16 @@ def refine_trajectory(
         links = link_terms(nd_sr[ia], nd_sr[ib], J, r0, rw / scale**2)
         eq = NormalEquations(n_nodes + (1 if floor_z is not None else 0))
         eq.add_links(links.lo, links.hi, links.info, links.grad)
-        n_ground = 0
-        if floor_z is not None:
-            rig = place(rig_sr, nd_sr)
-            cand = floor_candidates(world, rig, radius=ground_radius, below=ground_below)
-            cand &= np.abs(world[:, 2] - floor_z) < semirigid_match_distance
-            cand &= (np.abs(normals[:, 2]) > 0.9) & (planarity >= min_planarity)
-            g = np.flatnonzero(cand)
-            n_ground = len(g)
-            if n_ground > 100:
-                rz = world[g, 2] - floor_z
-                gw = robust_weights(rz, scale, robust_kernel, robust_c) / scale**2
-                _ground_terms(eq, nd_sr[g], world[g], floor_z, gw)
-        _chain(eq, R, t, t0[:-1], dt_nodes, smooth_translation, sigma_rot)
+        n_ground = len(g)
+        if floor_z is not None and n_ground > 100:
+            rz = world[g, 2] - floor_z
+            gw = robust_weights(rz, scale, robust_kernel, robust_c) / scale**2
+            _ground_terms(eq, nd_sr[g], world[g], floor_z, gw)
+        _chain(eq, R, t, t0[:-1], dt_nodes, smooth)
         if prior_translation > 0:
             _position_prior(eq, R, t, t0, prior_translation)
         _gauge(eq, gauge)
-        xi = eq.solve()
+        xi = eq.solve(rtol=solver_tolerance)
         if floor_z is not None:
             floor_z += float(xi[-1, 2]) if floor_height is None else 0.0
             xi = xi[:n_nodes]
@@ -479,9 +487,13 @@ def refine_trajectory(
         logger.debug("refine %s", stats)
         if progress is not None:
             progress(1)
-        if stats.max_step_m < tolerance_m and stats.max_step_deg < tolerance_deg:
+        rms = stats.rms_m
+        small_step = stats.max_step_m < tolerance_m and stats.max_step_deg < tolerance_deg
+        # converged: the steps are negligible, or the last one barely lowered the residuals
+        if small_step or (previous_rms is not None and rms > (1.0 - rms_tolerance) * previous_rms):
             converged = True
             break
+        previous_rms = rms
 
     out = np.zeros((n_nodes, 4, 4))
     out[:, :3, :3] = np.einsum("nij,njk->nik", R, R0)

@@ -79,7 +79,7 @@ def test_refine_rejects_an_unknown_config_key(
 ) -> None:
     log, tum, rig = tiny
     bad = tmp_path / "bad.yaml"
-    bad.write_text("smooth_translation: 0.01\nsmoothness: 3\n")
+    bad.write_text("smooth_horizontal: 0.01\nsmoothness: 3\n")
     code = _run(
         [
             "refine",

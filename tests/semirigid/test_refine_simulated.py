@@ -41,11 +41,12 @@ def test_refinement_makes_the_cloud_agree_with_the_scene(
         f"ATE {ate_before * 1000:.1f} → {ate_after * 1000:.1f} mm, "
         f"rotation {rot_before:.2f} → {rot_after:.2f}°"
     )
-    # what the refinement reaches today (sample survey, seed 3): surface RMS 46.4 → 13.8 mm,
-    # ATE 14.8 → 16.8 mm, rotation RMSE 1.48 → 0.89°
-    assert after < 0.5 * before
+    # what the refinement reaches today (sample survey, seed 3): surface RMS 46.4 → 10.3 mm,
+    # ATE 14.8 → 12.7 mm, rotation RMSE 1.48 → 0.87°
+    assert after < before / 3.0
+    assert after < 0.012
     assert ate_after < 0.02
-    assert rot_after < 0.85 * rot_before
+    assert rot_after < 0.7 * rot_before
     # the pair residuals fall with every iteration's re-pairing and the solve converges
     rms = [it.rms_m for it in refined.iterations if it.stage == "semirigid"]
     assert rms[-1] < 0.5 * rms[0]
@@ -57,9 +58,11 @@ def test_refinement_makes_the_cloud_agree_with_the_scene(
 
 @pytest.mark.slow
 @pytest.mark.xfail(
-    reason="issue targets not all reached: measured (sample, seed 3) surface RMS 46.4 → 13.8 mm "
-    "(target ≤ 10 mm; gt poses give 4.8 mm), rotation RMSE 1.48 → 0.89° (target ≤ 0.3°); "
-    "the 3× reduction (3.4×) and ATE ≤ 2 cm (16.8 mm) pass",
+    reason="issue targets not all reached: measured (sample, seed 3) surface RMS 46.4 → 10.3 mm "
+    "(target ≤ 10 mm; gt poses give 4.8 mm, gt z/roll/pitch with the start's x/y/yaw 9.3 mm), "
+    "rotation RMSE 1.48 → 0.87° (target ≤ 0.3°: a vertical scan line cannot see a turn about "
+    "its own azimuth, so the tilt across it is unobserved while the head looks that way); "
+    "the 3× reduction (4.5×) and ATE ≤ 2 cm (12.7 mm) pass",
     strict=False,
 )
 def test_issue_targets(sample_problem: Problem, refined: RefineResult) -> None:

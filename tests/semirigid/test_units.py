@@ -13,7 +13,7 @@ from lasermap_cli.errors import StageError
 from lasermap_cli.semirigid import refine_trajectory
 from lasermap_cli.semirigid.consistent import lum_links
 from lasermap_cli.semirigid.linear import NormalEquations, link_terms, point_jacobians
-from lasermap_cli.semirigid.pairs import closest_pairs, estimate_normals
+from lasermap_cli.semirigid.pairs import closest_pairs, estimate_normals, neighbourhoods
 from lasermap_cli.semirigid.poses import apply_twists, correction_steps, interpolate_points
 from lasermap_cli.semirigid.robust import robust_scale, robust_weights
 from lasermap_cli.semirigid.sections import (
@@ -92,14 +92,45 @@ def test_pairs_only_between_points_far_apart_in_time() -> None:
     assert np.all(d <= 0.3)
 
 
+def test_pairs_are_the_nearest_partner_far_enough_in_time() -> None:
+    """Against brute force, with each point's own sweep crowding its neighbour list."""
+    rng = np.random.default_rng(4)
+    xyz = rng.uniform(0, 1, (1200, 3))
+    xyz[:1000] *= 0.05  # a dense sweep …
+    times = np.where(np.arange(1200) < 1000, 0.0, 10.0)  # … and a sparse pass 10 s later
+    ia, ib, d = closest_pairs(xyz, times, max_distance=2.0, min_separation=5.0, neighbours=4)
+    dist = np.linalg.norm(xyz[:, None] - xyz[None], axis=2)
+    dist[np.abs(times[:, None] - times[None]) < 5.0] = np.inf
+    assert len(ia) == 1200
+    np.testing.assert_array_equal(ib, np.argmin(dist, axis=1)[ia])
+    np.testing.assert_allclose(d, dist.min(axis=1)[ia])
+    # candidate partners restricted to a subset: the index is into it
+    sub = np.arange(1000, 1200)
+    ja, jb, _ = closest_pairs(xyz, times, max_distance=2.0, min_separation=5.0, targets=sub)
+    np.testing.assert_array_equal(ja, np.arange(1000))
+    np.testing.assert_array_equal(sub[jb], np.argmin(dist[:1000], axis=1))
+
+
 def test_normals_of_a_plane() -> None:
+    """A tilted plane sampled on a jittered grid (as the voxel sample leaves it)."""
     rng = np.random.default_rng(3)
-    xy = rng.uniform(0, 2, (500, 2))
+    gx, gy = np.meshgrid(np.arange(25) * 0.1, np.arange(20) * 0.1)
+    xy = np.column_stack([gx.ravel(), gy.ravel()]) + rng.uniform(-0.01, 0.01, (500, 2))
     xyz = np.column_stack([xy, 0.1 * xy[:, 0]])
-    normals, flat = estimate_normals(xyz, np.zeros(500, np.int64))
+    around = neighbourhoods(xyz, np.zeros(500, np.int64), neighbours=9)  # 3 × 3 cells
+    assert around.shape == (500, 9) and np.all(around[:, 0] == np.arange(500))
+    normals, flat = estimate_normals(xyz, around)
     expect = np.array([-0.1, 0.0, 1.0]) / np.sqrt(1.01)
     assert np.all(np.abs(normals @ expect) > 0.999)
-    assert np.all(flat > 0.99)
+    assert np.median(flat) > 0.85
+
+
+def test_a_line_of_points_is_not_flat() -> None:
+    """One scan line on a wall has no normal: any direction about the line fits it."""
+    t = np.linspace(0, 1, 200)
+    xyz = np.column_stack([t, 0.3 * t, np.full(200, 2.0)])
+    _, flat = estimate_normals(xyz, neighbourhoods(xyz, np.zeros(200, np.int64)))
+    assert np.all(flat < 0.01)
 
 
 def test_robust_weights() -> None:
