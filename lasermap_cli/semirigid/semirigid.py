@@ -440,15 +440,20 @@ def refine_trajectory(
             min_separation=min_separation,
             workers=workers,
         )
-        normals, planarity = estimate_normals(world, around)
-        flat = planarity >= min_planarity
-        ia, ib = ia[flat[ib]], ib[flat[ib]]
         g = np.zeros(0, np.int64)
         if floor_z is not None:
             rig = place(rig_sr, nd_sr)
             cand = floor_candidates(world, rig, radius=ground_radius, below=ground_below)
             cand &= np.abs(world[:, 2] - floor_z) < semirigid_match_distance
-            g = np.flatnonzero(cand & flat & (np.abs(normals[:, 2]) > 0.9))
+            g = np.flatnonzero(cand)
+        # normals and flatness of the points that need them: pair targets, floor candidates
+        need = np.union1d(ib, g)
+        normals = np.zeros_like(world)
+        flat = np.zeros(len(world), bool)
+        normals[need], planarity = estimate_normals(world, around[need])
+        flat[need] = planarity >= min_planarity
+        ia, ib = ia[flat[ib]], ib[flat[ib]]
+        g = g[flat[g] & (np.abs(normals[g, 2]) > 0.9)]
         nb = normals[ib]
         r0 = np.einsum("ij,ij->i", nb, world[ia] - world[ib])
         scale = robust_scale(r0, floor=min_sigma)
