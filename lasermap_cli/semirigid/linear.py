@@ -12,7 +12,8 @@ Solver: conjugate gradients preconditioned by the *banded Cholesky* factor
 Cholesky (scikit-sparse/CHOLMOD ships only a source package needing SuiteSparse headers), and
 SuperLU in symmetric mode (kept as ``method="lu"``) suffers fill-in from the many links: ≈10 s per
 solve at 15k unknowns, far too slow for the 116k of the paper-sized survey, while the
-preconditioned CG needs O(n) memory and a few hundred sparse products.
+preconditioned CG needs O(n) memory and about 150 products with the block-sparse (BSR) matrix,
+≈30 ms each there (a quarter faster than CSR).
 """
 
 from __future__ import annotations
@@ -117,7 +118,8 @@ class NormalEquations:
         _accumulate(self.diag, node, info)
         _accumulate(self.rhs, node, -grad)
 
-    def matrix(self) -> sp.csc_matrix:
+    def matrix(self) -> sp.bsr_matrix:
+        """The matrix in 6 × 6 blocks (block-sparse rows: the fastest product for CG)."""
         lo = np.concatenate([*self._lo, np.zeros(0, np.int64)])
         hi = np.concatenate([*self._hi, np.zeros(0, np.int64)])
         off = np.concatenate([*self._off, np.zeros((0, 6, 6))])
@@ -133,8 +135,7 @@ class NormalEquations:
             blocks = np.add.reduceat(blocks, start, axis=0)
             rows, cols = uniq // self.n, uniq % self.n
         indptr = np.searchsorted(rows, np.arange(self.n + 1))
-        bsr = sp.bsr_matrix((blocks, cols, indptr), shape=(6 * self.n, 6 * self.n))
-        return bsr.tocsc()
+        return sp.bsr_matrix((blocks, cols, indptr), shape=(6 * self.n, 6 * self.n))
 
     def _band(self) -> F64:
         """Upper banded storage (12, 6n) of the block-tridiagonal part: the diagonal blocks and
@@ -167,7 +168,7 @@ class NormalEquations:
         b = self.rhs.reshape(-1)
         if method == "lu":
             lu = splu(
-                H,
+                H.tocsc(),
                 permc_spec="MMD_AT_PLUS_A",
                 diag_pivot_thresh=0.0,
                 options={"SymmetricMode": True},
@@ -183,7 +184,7 @@ class NormalEquations:
             nonlocal steps
             steps += 1
 
-        x, info = cg(H.tocsr(), b, M=pre, rtol=rtol, maxiter=maxiter, callback=count)
+        x, info = cg(H, b, M=pre, rtol=rtol, maxiter=maxiter, callback=count)
         logger.debug("semi-rigid solve: %d unknowns, %d CG iterations", len(b), steps)
         if info != 0:
             logger.warning("semi-rigid solve: CG stopped after %d iterations unconverged", maxiter)

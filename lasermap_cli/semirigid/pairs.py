@@ -34,7 +34,7 @@ def closest_pairs(
     max_distance: float,
     min_separation: float,
     targets: I64 | None = None,
-    neighbours: int = 16,
+    neighbours: int = 8,
     max_neighbours: int = 1024,
     workers: int = -1,
 ) -> tuple[I64, I64, F64]:
