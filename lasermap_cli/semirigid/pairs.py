@@ -97,10 +97,14 @@ def estimate_normals(points: F64, neighbourhood: I64) -> tuple[F64, F64]:
     """Unit normals and planarity ``(λ₂ − λ₃)/λ₁`` (eigenvalues λ₁ ≥ λ₂ ≥ λ₃ of the
     neighbourhood's covariance; 1 = a flat patch, 0 = a line or a blob — a line of points, such
     as one scan line, would give any normal about itself) from the points ``neighbourhood``
-    (n, k) indexes."""
-    nb = points[neighbourhood]  # (n, k, 3)
-    centred = nb - nb.mean(axis=1, keepdims=True)
-    cov = np.einsum("nki,nkj->nij", centred, centred)
+    (n, k) indexes. In single precision (µm at 100 m from the centre: ample for a normal,
+    half the memory traffic)."""
+    local = (points - points.mean(axis=0)).astype(np.float32)
+    nb = local[neighbourhood]  # (n, k, 3)
+    nb -= nb.mean(axis=1, keepdims=True)
+    cov = np.empty((len(neighbourhood), 3, 3), np.float32)
+    for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)):
+        cov[:, i, j] = cov[:, j, i] = np.einsum("nk,nk->n", nb[..., i], nb[..., j])
     values, vectors = np.linalg.eigh(cov)
-    planarity = (values[:, 1] - values[:, 0]) / np.maximum(values[:, 2], 1e-18)
-    return vectors[:, :, 0], planarity
+    planarity = (values[:, 1] - values[:, 0]) / np.maximum(values[:, 2], 1e-30)
+    return vectors[:, :, 0].astype(np.float64), planarity.astype(np.float64)
