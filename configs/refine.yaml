@@ -46,6 +46,7 @@ floor_height: null       # map z of the floor; null: estimated, then refined wit
 tolerance_m: 0.0002      # stop when no pose moves more than this in an iteration, m
 tolerance_deg: 0.005     # … and none turns more than this, deg
 rms_tolerance: 0.03      # … or when an iteration lowered the pair RMS by less than this fraction
-solver_tolerance: 0.0001 # relative residual at which the conjugate-gradient solve stops
+solver_tolerance: 0.001  # relative residual at which the conjugate-gradient solve stops (each
+                         # step is re-linearised anyway: an inexact Gauss-Newton step suffices)
 workers: -1              # k-d tree query threads (-1: all cores)
 figure_points: 400000    # points drawn in the before/after PNGs

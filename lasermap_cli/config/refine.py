@@ -62,7 +62,7 @@ class RefineConfig(StageConfig):
         0.03, ge=0, lt=1, description="… or when the pair RMS fell by less than this fraction"
     )
     solver_tolerance: float = Field(
-        1e-4, gt=0, lt=1, description="relative residual ending the CG solve"
+        1e-3, gt=0, lt=1, description="relative residual ending the CG solve"
     )
     workers: int = Field(-1, description="k-d tree query threads (-1: all cores)")
     figure_points: int = Field(400_000, ge=1000, description="points drawn in the PNG previews")

@@ -260,7 +260,7 @@ def refine_trajectory(
     tolerance_m: float = 2e-4,
     tolerance_deg: float = 0.005,
     rms_tolerance: float = 0.03,
-    solver_tolerance: float = 1e-4,
+    solver_tolerance: float = 1e-3,
     workers: int = -1,
     progress: Callable[[int], None] | None = None,
 ) -> RefineResult:
