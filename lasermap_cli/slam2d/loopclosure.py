@@ -42,22 +42,22 @@ class PointMap:
     tree: cKDTree
 
 
-def point_map(points: F64, *, radius: float = 0.15) -> PointMap:
-    """Normals from the principal axes of the neighbours within ``radius`` (≥ 3 points)."""
+def point_map(points: F64, *, radius: float = 0.15, neighbours: int = 16) -> PointMap:
+    """Normals from the principal axes of the (at most ``neighbours``) neighbours within
+    ``radius`` (≥ 3 points); points whose neighbourhood is not line-like are left out."""
     tree = cKDTree(points)
-    normals = np.full_like(points, np.nan)
-    neigh = tree.query_ball_point(points, radius)
-    counts = np.array([len(n) for n in neigh])
-    ok_idx = np.flatnonzero(counts >= 3)
-    for i in ok_idx:
-        q = points[neigh[i]]
-        q = q - q.mean(axis=0)
-        cov = q.T @ q
-        lam, vec = np.linalg.eigh(cov)
-        if lam[0] <= 0.1 * max(lam[1], 1e-12):
-            normals[i] = vec[:, 0]
-    good = np.isfinite(normals[:, 0])
-    return PointMap(points=points[good], normals=normals[good], tree=cKDTree(points[good]))
+    k = min(neighbours, len(points))
+    dist, idx = tree.query(points, k=k, distance_upper_bound=radius)
+    dist, idx = dist.reshape(len(points), k), idx.reshape(len(points), k)
+    found = np.isfinite(dist)
+    count = found.sum(axis=1)
+    nb = np.where(found[:, :, None], points[np.minimum(idx, len(points) - 1)], 0.0)
+    mean = nb.sum(axis=1) / np.maximum(count, 1)[:, None]
+    centred = np.where(found[:, :, None], nb - mean[:, None, :], 0.0)
+    cov = np.einsum("nki,nkj->nij", centred, centred)
+    lam, vec = np.linalg.eigh(cov)
+    good = (count >= 3) & (lam[:, 0] <= 0.1 * np.maximum(lam[:, 1], 1e-12))
+    return PointMap(points=points[good], normals=vec[good, :, 0], tree=cKDTree(points[good]))
 
 
 @dataclass(frozen=True)
