@@ -2,7 +2,7 @@
 
 Pairs are only formed between points at least ``min_separation`` seconds apart (Elseberg et
 al. 2013: points of the same sweep carry no information about the trajectory error). One k-d
-tree holds the candidate partners (all points, or e.g. those on flat patches); each point's ``k`` nearest neighbours are searched and the nearest one far
+tree holds all points; each point's ``k`` nearest neighbours are searched and the nearest one far
 enough in time is its partner. Where all ``k`` lie within the match distance but none is far
 enough (a point's own densely sampled sweep crowds the list), the search is repeated for those
 points with four times as many neighbours — so the result is the exact nearest far partner.
@@ -33,7 +33,6 @@ def closest_pairs(
     *,
     max_distance: float,
     min_separation: float,
-    targets: I64 | None = None,
     neighbours: int = 8,
     max_neighbours: int = 1024,
     workers: int = -1,
@@ -41,36 +40,32 @@ def closest_pairs(
     """For each point its closest partner within ``max_distance`` recorded at least
     ``min_separation`` s apart: ``(index_a, index_b, distance)`` (points without one left out).
 
-    ``targets``: indices of the points that may be partners (default all); ``index_b`` then
-    indexes ``targets``. ``neighbours``: the first search's list length, grown ×4 for crowded
-    points up to ``max_neighbours`` (beyond it a crowded point is left without a partner)."""
+    ``neighbours``: the first search's list length, grown ×4 for crowded points up to
+    ``max_neighbours`` (beyond it a crowded point is left without a partner)."""
     n = len(points)
-    pool = np.arange(n) if targets is None else np.asarray(targets, np.int64)
-    m = len(pool)
-    if n == 0 or m == 0:
+    if n < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
-    tree = cKDTree(points[pool])
-    pool_times = times[pool]
+    tree = cKDTree(points)
     best = np.full(n, np.inf)
     partner = np.full(n, -1, np.int64)
     query = np.arange(n)
     k = neighbours
     while len(query):
-        k = min(k, m)
+        k = min(k, n)
         dist, idx = tree.query(
             points[query], k=k, distance_upper_bound=max_distance, workers=workers
         )
         dist, idx = dist.reshape(len(query), k), idx.reshape(len(query), k)
         found = np.isfinite(dist)
         cand = np.where(found, idx, 0)
-        far = found & (np.abs(pool_times[cand] - times[query][:, None]) >= min_separation)
+        far = found & (np.abs(times[cand] - times[query][:, None]) >= min_separation)
         hit = far.any(axis=1)
         j = np.argmax(far, axis=1)  # the nearest far neighbour (lists are sorted by distance)
         rows = np.flatnonzero(hit)
         best[query[rows]] = dist[rows, j[rows]]
         partner[query[rows]] = cand[rows, j[rows]]
         crowded = ~hit & found[:, -1]
-        if k >= min(max_neighbours, m):
+        if k >= min(max_neighbours, n):
             break
         query = query[crowded]
         k *= 4

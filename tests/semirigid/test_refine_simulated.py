@@ -57,6 +57,22 @@ def test_refinement_makes_the_cloud_agree_with_the_scene(
 
 
 @pytest.mark.slow
+def test_refinement_stops_when_the_residuals_stop_falling(
+    sample_problem: Problem, refined: RefineResult
+) -> None:
+    """The default run converges before its iteration budget; a coarse ``rms_tolerance``
+    stops after the first re-pairing (the first step halves the pair RMS, no more)."""
+    assert refined.converged and len(refined.iterations) < 10
+    p = sample_problem
+    coarse = refine_trajectory(
+        p.points_base, p.times, p.node, p.node_times, p.planar, rms_tolerance=0.6
+    )
+    rms = [it.rms_m for it in coarse.iterations]
+    assert coarse.converged and len(rms) == 2
+    assert rms[1] > 0.4 * rms[0]
+
+
+@pytest.mark.slow
 @pytest.mark.xfail(
     reason="issue targets not all reached: measured (sample, seed 3) surface RMS 46.4 → 10.3 mm "
     "(target ≤ 10 mm; gt poses give 4.8 mm, gt z/roll/pitch with the start's x/y/yaw 9.3 mm), "

@@ -104,11 +104,6 @@ def test_pairs_are_the_nearest_partner_far_enough_in_time() -> None:
     assert len(ia) == 1200
     np.testing.assert_array_equal(ib, np.argmin(dist, axis=1)[ia])
     np.testing.assert_allclose(d, dist.min(axis=1)[ia])
-    # candidate partners restricted to a subset: the index is into it
-    sub = np.arange(1000, 1200)
-    ja, jb, _ = closest_pairs(xyz, times, max_distance=2.0, min_separation=5.0, targets=sub)
-    np.testing.assert_array_equal(ja, np.arange(1000))
-    np.testing.assert_array_equal(sub[jb], np.argmin(dist[:1000], axis=1))
 
 
 def test_normals_of_a_plane() -> None:
