@@ -343,6 +343,14 @@ def refine_trajectory(
     sec_of_point = nearest_section(nd_sec, reps)
     rig_sec_idx = np.arange(len(q_sec))
     history: list[IterationStats] = []
+
+    def record(stats: IterationStats) -> None:
+        """Keep an outer iteration's figures, log them and advance the progress bar."""
+        history.append(stats)
+        logger.debug("refine %s", stats)
+        if progress is not None:
+            progress(1)
+
     converged = False
 
     # --- step 1: globally consistent scan matching over sections (LUM)
@@ -412,10 +420,7 @@ def refine_trajectory(
             twists=xi_sec,
             started=clock,
         )
-        history.append(stats)
-        logger.debug("refine %s", stats)
-        if progress is not None:
-            progress(1)
+        record(stats)
         if stats.max_step_m < tolerance_m and stats.max_step_deg < tolerance_deg:
             break
 
@@ -488,10 +493,7 @@ def refine_trajectory(
             twists=xi,
             started=clock,
         )
-        history.append(stats)
-        logger.debug("refine %s", stats)
-        if progress is not None:
-            progress(1)
+        record(stats)
         rms = stats.rms_m
         small_step = stats.max_step_m < tolerance_m and stats.max_step_deg < tolerance_deg
         # converged: the steps are negligible, or the last one barely lowered the residuals
