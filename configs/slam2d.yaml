@@ -51,6 +51,10 @@ velocity_window: 1       # the prediction's velocity is the motion over this man
 stationary_range_change: 0.0 # zero-velocity detection: when the 90th percentile of the beam-wise
                          # range change to the last scan is below this (m), the pose is held and
                          # the velocity zeroed; 0 = off (≈ 3σ of the range noise when used)
+use_odometry: true       # when the log has wheel odometry (one nav_msgs/Odometry topic, or /tf
+                         # odom → base_link), predict each scan with its motion instead of constant
+                         # velocity; still only ICP's prior, so the scans correct slip and scale.
+                         # A log without odometry is tracked as before
 
 # --- submaps and loop closure (pose graph, Levenberg-Marquardt)
 submap_scans: 100        # scans per submap; each scan goes into the two youngest submaps

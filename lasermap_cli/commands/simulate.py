@@ -37,6 +37,15 @@ def simulate(
         help="Walk: atrium (13 m lap), east (45 m loop), tour (212 m), auto (fits the duration).",
         rich_help_panel="Walk options",
     ),
+    odometry_rate: float | None = typer.Option(
+        None,
+        "--odometry-rate",
+        min=0.0,
+        max=200.0,
+        help="Wheel odometry on /odom at this rate, Hz, with drift (default 0: none, as a "
+        "walking rig has none).",
+        rich_help_panel="Walk options",
+    ),
     compression: str = typer.Option(
         "none",
         "--compression",
@@ -73,7 +82,13 @@ def simulate(
         raise ConfigError(f"unknown --variant '{variant}' (known: rotating, actuated)")
     check_log_options(fmt, compression, storage)
     config = preset_config(
-        preset, seed=seed, duration=duration, people=people, variant=variant, route=route
+        preset,
+        seed=seed,
+        duration=duration,
+        people=people,
+        variant=variant,
+        route=route,
+        odometry_rate=odometry_rate,
     )
     with stage_clock() as clock:
         rate_3d = config.scanner_slice_rate if variant == "rotating" else config.actuated_rate

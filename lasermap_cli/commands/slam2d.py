@@ -36,9 +36,14 @@ def slam2d(
         dir_okay=False,
         help="Rig YAML; its 'profiler' extrinsic replaces the log's /tf_static.",
     ),
+    odometry_topic: str | None = typer.Option(
+        None,
+        help="nav_msgs/Odometry topic of the prior (default: the log's only one, else /tf "
+        "odom → base_link when present; config use_odometry: false turns it off).",
+    ),
 ) -> None:
     """Track the horizontal profiler with a TSD-grid SLAM (RANSAC + point-to-line ICP, no IMU or
-    odometry needed), close loops between submaps, and write OUT/trajectory_2d.tum (base_link in
+    odometry needed; wheel odometry in the log is used as the motion prior), close loops between submaps, and write OUT/trajectory_2d.tum (base_link in
     map at each scan's mid time), OUT/map_2d.pgm + map_2d.yaml (map_server), OUT/map_2d.png and
     the "slam2d" section of OUT/report.json.
 
@@ -52,7 +57,13 @@ def slam2d(
 
     cfg = load_config(Slam2dConfig, config)
     figures = run_stage(
-        log, out, cfg, rig=rig, profiler_topic=profiler_topic, progress=progress_bar
+        log,
+        out,
+        cfg,
+        rig=rig,
+        profiler_topic=profiler_topic,
+        odometry_topic=odometry_topic,
+        progress=progress_bar,
     )
     typer.echo(
         f"slam2d: {figures['scans']} scans, {figures['matched']} matched, "
@@ -68,6 +79,7 @@ def run_stage(
     *,
     rig: Path | None = None,
     profiler_topic: str | None = None,
+    odometry_topic: str | None = None,
     progress: Any = None,
 ) -> dict[str, Any]:
     """Read the log, run the SLAM, write the outputs and the report section; returns the figures.
@@ -118,12 +130,18 @@ def run_stage(
         if first is None:
             raise StageError(f"{log}: topic {topic} holds no scans")
         T_base_profiler = _extrinsic(opened, rig_data, base_frame, first.frame_id, logger)
+        odometry, odometry_source = None, None
+        if cfg.use_odometry or odometry_topic is not None:
+            odometry, odometry_source = log_odometry(
+                opened, odometry_topic, base_frame, T_base_profiler
+            )
         slam_start = time.perf_counter()
         with bar as advance:
             result = run_slam2d(
                 collect(),
                 params,
                 initial_pose=profiler_start_pose(T_base_profiler),
+                odometry=odometry,
                 progress=advance,
             )
         slam_wall = time.perf_counter() - slam_start
@@ -165,6 +183,7 @@ def run_stage(
         "failed": failed,
         "degenerate_scans": int(sum(s.degenerate > 0 for s in result.status)),
         "ransac_runs": result.ransac_runs,
+        "odometry": {"source": odometry_source, "scans": result.odometry_scans},
         "submaps": len(result.submap_poses),
         "loop_candidates": result.loop_candidates,
         "loop_closures": len(result.loops),
@@ -200,6 +219,57 @@ def _extrinsic(opened: Any, rig: Any, base_frame: str, frame: str, logger: Any) 
         frame or "?",
     )
     return np.eye(4)
+
+
+def log_odometry(
+    opened: Any, topic: str | None, base_frame: str, T_base_profiler: Any
+) -> tuple[Any, str | None]:
+    """The odometry prior of the open log as (`ProfilerOdometry`, source name): ``topic``
+    (nav_msgs/Odometry), else the log's only Odometry topic, else a dynamic /tf chain
+    odom → ``base_frame``; (None, None) when the log has none."""
+    import logging
+
+    import numpy as np
+
+    from lasermap_cli.errors import StageError
+    from lasermap_cli.io.logs import ODOMETRY
+    from lasermap_cli.slam2d.odometry import profiler_odometry
+
+    if topic is None:
+        topics = opened.topics_of_type(ODOMETRY)
+        if len(topics) > 1:
+            logging.getLogger(__name__).warning(
+                "slam2d: several odometry topics (%s): none used; pick one with --odometry-topic",
+                ", ".join(topics),
+            )
+            return None, None
+        topic = topics[0] if topics else None
+    if topic is not None:
+        opened.topic(topic, ODOMETRY)
+        samples = list(opened.odometry(topic))
+        if len(samples) < 2:
+            raise StageError(f"slam2d: odometry topic {topic} holds {len(samples)} message(s)")
+        child = samples[0].child_frame or base_frame
+        T_base_profiler = np.asarray(T_base_profiler)
+        if child != base_frame:
+            # odometry of another body frame: move it to base_link with the static tf
+            tf = opened.tf()
+            if not tf.can_transform(child, base_frame):
+                raise StageError(
+                    f"slam2d: odometry {topic} is of frame {child!r}, which tf does not link "
+                    f"to {base_frame!r}"
+                )
+            T_base_profiler = tf.lookup(child, base_frame, samples[0].stamp) @ T_base_profiler
+        return profiler_odometry(samples, T_base_profiler), topic
+    tf = opened.tf()
+    edge = next((v for (parent, _), v in tf.dynamic_edges().items() if parent == "odom"), None)
+    if edge is None or not tf.can_transform("odom", base_frame) or tf.is_static("odom", base_frame):
+        return None, None
+    times = np.arange(edge[1], edge[2], 0.02)
+    if len(times) < 2:
+        return None, None
+    T = tf.lookup_many("odom", base_frame, times)
+    return profiler_odometry((times, T), T_base_profiler), f"/tf odom → {base_frame}"
 
 
 def _failures(status: list[Any]) -> list[dict[str, Any]]:

@@ -79,6 +79,9 @@ class Slam2dConfig(StageConfig):
     stationary_range_change: float = Field(
         0.0, ge=0, description="zero-velocity detection: 90th pct. range change below, m (0: off)"
     )
+    use_odometry: bool = Field(
+        True, description="predict with the log's wheel odometry (Odometry topic or /tf odom)"
+    )
     # submaps and loop closure
     submap_scans: int = Field(100, ge=5, description="scans per submap (each scan goes into two)")
     loop_closure: bool = Field(True, description="search, verify and close loops between submaps")

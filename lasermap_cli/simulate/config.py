@@ -66,6 +66,14 @@ class SurveyConfig(StageConfig):
     actuated_range_max: float = Field(30.0, gt=0, description="maximum range, m")
     actuated_noise: float = Field(0.01, ge=0, description="range noise sigma, m")
 
+    # wheel odometry (a driven robot's; off for the walking rig): nav_msgs/Odometry on /odom
+    odometry_rate: float = Field(0.0, ge=0, le=200, description="messages per second (0: none)")
+    odometry_scale_error: float = Field(
+        0.02, ge=0, lt=0.5, description="distance scale error (wheel radius), fraction"
+    )
+    odometry_noise: float = Field(0.01, ge=0, description="translation noise per √m walked, m")
+    odometry_yaw_noise_deg: float = Field(0.5, ge=0, description="heading noise per √m walked, deg")
+
     # imperfections
     dropout: float = Field(0.01, ge=0, lt=1, description="fraction of returns randomly missing")
     outliers: float = Field(0.001, ge=0, lt=1, description="fraction of spurious short returns")

@@ -19,10 +19,11 @@ from scipy.spatial.transform import Rotation
 
 from lasermap_cli.geometry.trajectory import Trajectory
 from lasermap_cli.io.grids import OccupancyGrid
-from lasermap_cli.io.records import JointStateSample, LaserScan, PointSlice
+from lasermap_cli.io.records import JointStateSample, LaserScan, OdometrySample, PointSlice
 from lasermap_cli.io.rig import Rig, SensorMount
 from lasermap_cli.simulate.config import SurveyConfig
 from lasermap_cli.simulate.motion import PeopleModel, carrier_trajectory
+from lasermap_cli.simulate.odometry import wheel_odometry
 from lasermap_cli.simulate.scene import Scene, building_floor
 from lasermap_cli.simulate.sensors import (
     ActuatedModel,
@@ -36,6 +37,7 @@ from lasermap_cli.simulate.sensors import (
 )
 
 __all__ = [
+    "ODOMETRY_TOPIC",
     "PROFILER_TOPIC",
     "SCANNER_TOPIC",
     "TILT_JOINT",
@@ -50,6 +52,7 @@ PROFILER_TOPIC = "/profiler/scan"
 SCANNER_TOPIC = "/scanner/points"
 TILT_TOPIC = "/tilt/scan"
 JOINT_TOPIC = "/joint_states"
+ODOMETRY_TOPIC = "/odom"
 TILT_JOINT = "tilt_joint"
 F64 = NDArray[np.float64]
 
@@ -68,6 +71,7 @@ class SimulatedSurvey:
     scene: Scene
     gt_occupancy: OccupancyGrid
     actuated_scans: list[LaserScan] = field(default_factory=list)  # variant "actuated" only
+    odometry: list[OdometrySample] = field(default_factory=list)  # config.odometry_rate > 0
     summary: dict[str, Any] = field(default_factory=dict)
 
 
@@ -154,8 +158,10 @@ def simulate_survey(
     config: SurveyConfig, *, progress: Callable[[int], None] | None = None
 ) -> SimulatedSurvey:
     """Simulate the survey ``config`` describes; ``progress`` advances by messages produced."""
-    seeds = np.random.SeedSequence(config.seed).spawn(6)
-    rng_motion, rng_people, rng_prof, rng_scan, rng_guess, rng_joint = (
+    # the 7th stream (odometry) was added later: spawned children do not depend on the count,
+    # so the first six draw as before
+    seeds = np.random.SeedSequence(config.seed).spawn(7)
+    rng_motion, rng_people, rng_prof, rng_scan, rng_guess, rng_joint, rng_odom = (
         np.random.default_rng(s) for s in seeds
     )
     traj_b, walk = carrier_trajectory(
@@ -271,6 +277,18 @@ def simulate_survey(
             rng_joint,
             progress=progress,
         )
+    odometry = (
+        wheel_odometry(
+            trajectory,
+            config.odometry_rate,
+            scale_error=config.odometry_scale_error,
+            noise=config.odometry_noise,
+            yaw_noise=math.radians(config.odometry_yaw_noise_deg),
+            rng=rng_odom,
+        )
+        if config.odometry_rate > 0
+        else []
+    )
     summary: dict[str, Any] = {
         "walk": walk,
         "world_from_building": {"x": x0, "y": y0, "yaw_deg": math.degrees(yaw0)},
@@ -279,6 +297,7 @@ def simulate_survey(
         "scanner_points": int(sum(len(s) for s in slices)),
         "actuated_scans": len(actuated),
         "joint_states": len(joints),
+        "odometry": len(odometry),
         "trajectory_poses": len(trajectory),
     }
     return SimulatedSurvey(
@@ -292,5 +311,6 @@ def simulate_survey(
         scene=scene,
         gt_occupancy=occupancy.grid(),
         actuated_scans=actuated,
+        odometry=odometry,
         summary=summary,
     )

@@ -24,10 +24,10 @@ from scipy.spatial.transform import Rotation
 from lasermap_cli.errors import ExportError
 from lasermap_cli.io.atomic import atomic_dir, atomic_path, atomic_write_text
 from lasermap_cli.io.grids import write_map_server
-from lasermap_cli.io.records import JointStateSample, LaserScan, PointSlice
+from lasermap_cli.io.records import JointStateSample, LaserScan, OdometrySample, PointSlice
 from lasermap_cli.io.rig import Rig, write_rig
 from lasermap_cli.io.trajectories import write_tum
-from lasermap_cli.simulate.survey import JOINT_TOPIC, SimulatedSurvey
+from lasermap_cli.simulate.survey import JOINT_TOPIC, ODOMETRY_TOPIC, SimulatedSurvey
 
 __all__ = [
     "COMPRESSIONS",
@@ -80,6 +80,12 @@ class _Messages:
         self.Transform = t["geometry_msgs/msg/Transform"]
         self.Vector3 = t["geometry_msgs/msg/Vector3"]
         self.Quaternion = t["geometry_msgs/msg/Quaternion"]
+        self.Odometry = t["nav_msgs/msg/Odometry"]
+        self.Pose = t["geometry_msgs/msg/Pose"]
+        self.Point = t["geometry_msgs/msg/Point"]
+        self.PoseWithCovariance = t["geometry_msgs/msg/PoseWithCovariance"]
+        self.Twist = t["geometry_msgs/msg/Twist"]
+        self.TwistWithCovariance = t["geometry_msgs/msg/TwistWithCovariance"]
         self._seq = 0
         fields = [("x", 0), ("y", 4), ("z", 8), ("intensity", 12), ("time", 16)]
         self.cloud_fields = [
@@ -162,6 +168,26 @@ class _Messages:
             ),
         )
 
+    def odometry(self, sample: OdometrySample) -> Any:
+        p, q = sample.translation, sample.rotation_xyzw
+        zero = self.Vector3(x=0.0, y=0.0, z=0.0)
+        return self.Odometry(
+            header=self.header(sample.stamp, sample.frame_id),
+            child_frame_id=sample.child_frame,
+            pose=self.PoseWithCovariance(
+                pose=self.Pose(
+                    position=self.Point(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                    orientation=self.Quaternion(
+                        x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])
+                    ),
+                ),
+                covariance=np.asarray(sample.covariance, np.float64).reshape(36),
+            ),
+            twist=self.TwistWithCovariance(
+                twist=self.Twist(linear=zero, angular=zero), covariance=np.zeros(36)
+            ),
+        )
+
     def tf(self, transforms: list[Any]) -> Any:
         return self.TFMessage(transforms=transforms)
 
@@ -172,6 +198,7 @@ _TOPIC_TYPES: dict[str, tuple[str, str]] = {
     "tf_static": ("/tf_static", "tf2_msgs/msg/TFMessage"),
     "tf": ("/tf", "tf2_msgs/msg/TFMessage"),
     "joints": (JOINT_TOPIC, "sensor_msgs/msg/JointState"),
+    "odometry": (ODOMETRY_TOPIC, "nav_msgs/msg/Odometry"),
 }
 
 
@@ -185,6 +212,8 @@ def _topics(survey: SimulatedSurvey) -> dict[str, tuple[str, str]]:
         topics["actuated"] = (str(rig.sensor("actuated").topic), "sensor_msgs/msg/LaserScan")
         topics["joints"] = _TOPIC_TYPES["joints"]
         topics["tf"] = _TOPIC_TYPES["tf"]
+    if survey.odometry:
+        topics["odometry"] = _TOPIC_TYPES["odometry"]
     return topics
 
 
@@ -215,7 +244,11 @@ def _stream(survey: SimulatedSurvey, messages: _Messages) -> Iterator[tuple[floa
             yield j.stamp, "joints", j
             yield j.stamp, "tf", j
 
-    parts = [gen_scans("profiler", survey.profiler_scans), gen_slices()]
+    def gen_odometry() -> Iterator[tuple[float, str, Any]]:
+        for o in survey.odometry:
+            yield o.stamp, "odometry", o
+
+    parts = [gen_scans("profiler", survey.profiler_scans), gen_slices(), gen_odometry()]
     if survey.actuated_scans:
         parts += [gen_scans("actuated", survey.actuated_scans), gen_joints()]
     actuated = survey.gt_rig.sensors.get("actuated")
@@ -226,6 +259,8 @@ def _stream(survey: SimulatedSurvey, messages: _Messages) -> Iterator[tuple[floa
             yield stamp, key, messages.point_cloud(record)
         elif key == "joints":
             yield stamp, key, messages.joint_state(record)
+        elif key == "odometry":
+            yield stamp, key, messages.odometry(record)
         else:  # the motor transform tilt_base -> tilt_laser, from the joint angle
             assert actuated is not None
             T = np.eye(4)
@@ -415,7 +450,7 @@ def write_ply_mesh(
 
 
 def message_count(survey: SimulatedSurvey) -> int:
-    n = 1 + len(survey.profiler_scans) + len(survey.scanner_slices)
+    n = 1 + len(survey.profiler_scans) + len(survey.scanner_slices) + len(survey.odometry)
     return n + len(survey.actuated_scans) + 2 * len(survey.joint_states)
 
 

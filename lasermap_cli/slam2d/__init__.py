@@ -8,18 +8,21 @@
 
 from __future__ import annotations
 
+from lasermap_cli.slam2d.odometry import ProfilerOdometry, profiler_odometry
 from lasermap_cli.slam2d.slam import LoopClosure, ScanStatus, Slam2dParams, Slam2dResult, run_slam2d
 from lasermap_cli.slam2d.trajectory import base_trajectory, planar_poses, profiler_start_pose
 from lasermap_cli.slam2d.tsd_grid import TsdGrid
 
 __all__ = [
     "LoopClosure",
+    "ProfilerOdometry",
     "ScanStatus",
     "Slam2dParams",
     "Slam2dResult",
     "TsdGrid",
     "base_trajectory",
     "planar_poses",
+    "profiler_odometry",
     "profiler_start_pose",
     "run_slam2d",
 ]

@@ -3,7 +3,8 @@
 Per scan (the reference system: a TSD grid SLAM without IMU or odometry):
 
 1. predict the sensor pose with constant velocity (``v`` from the last tracked scans; optional
-   zero-velocity detection from the raw range change);
+   zero-velocity detection from the raw range change), or with the log's wheel odometry when it
+   has one (`odometry`);
 2. ray-cast a virtual scan from the TSD grid at the last pose with the profiler's beams
    (`raycast`) — the model — and its normals (`model_scan`);
 3. pre-register with RANSAC (`ransac_2d`; the prediction competes as the identity) — by default
@@ -39,6 +40,7 @@ from lasermap_cli.io.records import LaserScan
 from lasermap_cli.slam2d.dynamic import foreground_blobs
 from lasermap_cli.slam2d.icp import IcpResult, ModelScan, icp_point_to_line, model_scan
 from lasermap_cli.slam2d.loopclosure import PointMap, match_submaps, point_map, voxel_downsample
+from lasermap_cli.slam2d.odometry import ProfilerOdometry
 from lasermap_cli.slam2d.posegraph import Edge, compose_pose, optimise_pose_graph, relative_pose
 from lasermap_cli.slam2d.ransac import ransac_2d
 from lasermap_cli.slam2d.raycast import raycast
@@ -138,6 +140,7 @@ class Slam2dResult:
     loop_candidates: int = 0
     ransac_runs: int = 0
     stationary_scans: int = 0
+    odometry_scans: int = 0  # scans predicted with the odometry prior
 
 
 @dataclass
@@ -200,11 +203,14 @@ def run_slam2d(
     params: Slam2dParams | None = None,
     *,
     initial_pose: F64 | None = None,
+    odometry: ProfilerOdometry | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> Slam2dResult:
     """Track the profiler through ``scans`` (time-ordered) and close loops.
 
     ``initial_pose`` is the profiler's (x, y, yaw) at the first scan in the map frame (default 0).
+    With ``odometry`` the prediction between two scans is its relative motion where it covers
+    both (constant velocity elsewhere).
     Returns the profiler poses at each scan's mid time; scans of an unusable geometry (no valid
     return, a failed match) are reported in ``status`` and get the constant-velocity prediction.
     """
@@ -229,6 +235,7 @@ def run_slam2d(
     corrected: list[F64] = []  # current estimate of every finished submap's pose (map frame)
     candidates = 0
     ransac_runs = 0
+    odometry_scans = 0
     info_odo = np.diag(
         [
             1 / p.odometry_sigma_xy**2,
@@ -339,9 +346,14 @@ def run_slam2d(
         # 1. predict
         if last_time is not None:
             dt = t_mid - last_time
-            if dt > p.max_prediction_gap:
-                vel[:] = 0.0  # a long gap: do not extrapolate the walk blindly
-            pred = compose_pose(pose, vel * dt)
+            odo = odometry.motion(last_time, t_mid) if odometry is not None else None
+            if odo is not None:
+                pred = compose_pose(pose, odo)
+                odometry_scans += 1
+            else:
+                if dt > p.max_prediction_gap:
+                    vel[:] = 0.0  # a long gap: do not extrapolate the walk blindly
+                pred = compose_pose(pose, vel * dt)
         else:
             dt = 0.0
             pred = pose.copy()
@@ -496,6 +508,7 @@ def run_slam2d(
         loop_candidates=candidates,
         ransac_runs=ransac_runs,
         stationary_scans=stationary,
+        odometry_scans=odometry_scans,
     )
 
 

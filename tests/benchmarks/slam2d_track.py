@@ -32,8 +32,12 @@ def main() -> None:
     parser.add_argument("--every", type=float, default=2.0, help="window step of the summary, s")
     parser.add_argument("--detail", type=float, nargs=2, default=None, metavar=("T0", "T1"))
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument(
+        "--odometry", action="store_true", help="use the log's wheel odometry as the prior"
+    )
     args = parser.parse_args()
 
+    from lasermap_cli.commands.slam2d import log_odometry
     from lasermap_cli.config.slam2d import Slam2dConfig
     from lasermap_cli.io.logs import detect_topics, open_log
     from lasermap_cli.io.records import LaserScan
@@ -55,9 +59,16 @@ def main() -> None:
                 break
             scans.append(scan)
         T = log.extrinsic("base_link", scans[0].frame_id)
-    T_base_profiler = np.eye(4) if T is None else T
+        T_base_profiler = np.eye(4) if T is None else T
+        odometry = None
+        if args.odometry:
+            odometry, source = log_odometry(log, None, "base_link", T_base_profiler)
+            assert odometry is not None, "the log has no odometry"
+            print(f"odometry prior from {source}")
     started = time.perf_counter()
-    result = run_slam2d(scans, params, initial_pose=profiler_start_pose(T_base_profiler))
+    result = run_slam2d(
+        scans, params, initial_pose=profiler_start_pose(T_base_profiler), odometry=odometry
+    )
     wall = time.perf_counter() - started
     estimate = base_trajectory(result.times, result.poses, T_base_profiler)
     odometry = base_trajectory(result.times, result.poses_odometry, T_base_profiler)

@@ -280,6 +280,34 @@ def test_actuated_log_has_joint_states_and_tf(tmp_path: Path) -> None:
     assert counts["/joint_states"] == counts["/tf"] == len(survey.joint_states)
 
 
+@pytest.mark.parametrize("fmt", ["bag", "ros2", "mcap"])
+def test_wheel_odometry_drifts_like_a_robot_and_reads_back(tmp_path: Path, fmt: str) -> None:
+    from lasermap_cli.io.logs import open_log
+
+    config = preset_config("tiny", duration=6.0, people=0, odometry_rate=50.0)
+    survey = simulate_survey(config)
+    base = simulate_survey(preset_config("tiny", duration=6.0, people=0))
+    # the odometry stream has its own random stream: the other data are unchanged
+    assert np.array_equal(
+        survey.profiler_scans[10].ranges, base.profiler_scans[10].ranges, equal_nan=True
+    )
+    odo = survey.odometry
+    assert len(odo) == 300 and odo[0].frame_id == "odom" and odo[0].child_frame == "base_link"
+    xy = np.array([o.translation[:2] for o in odo])
+    gt = survey.gt_trajectory.interpolate_matrices(np.array([o.stamp for o in odo]))[:, :2, 3]
+    length = np.hypot(*np.diff(xy, axis=0).T).sum()
+    gt_length = np.hypot(*np.diff(gt, axis=0).T).sum()
+    # 2 % scale error plus slip noise; it starts at the first pose and drifts from there
+    assert 1.005 < length / gt_length < 1.04
+    assert np.allclose(xy[0], gt[0]) and 0.01 < np.hypot(*(xy[-1] - gt[-1])) < 1.0
+    log = write_survey(survey, tmp_path, fmt)
+    with open_log(log) as opened:
+        back = list(opened.odometry("/odom"))
+    assert len(back) == len(odo)
+    assert np.allclose(back[-1].translation, odo[-1].translation)
+    assert np.allclose(back[-1].rotation_xyzw, odo[-1].rotation_xyzw)
+
+
 def test_bad_options_are_one_line_errors(tiny_survey: SimulatedSurvey, tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="unknown simulation preset 'huge'"):
         preset_config("huge")

@@ -87,3 +87,54 @@ def test_unknown_topic_and_bad_config_are_one_line_errors(
     err = capsys.readouterr().err
     assert code == 3 and "bad.yaml:1: 'ransac'" in err
     assert not (out / "trajectory_2d.tum").exists()
+
+
+@pytest.fixture(scope="module")
+def odometry_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    survey = simulate_survey(
+        preset_config(
+            "tiny",
+            duration=8.0,
+            seed=1,
+            scanner_slice_rate=2.0,
+            scanner_beams=2,
+            occupancy_scan_step=20,
+            odometry_rate=50.0,
+        )
+    )
+    return write_survey(survey, tmp_path_factory.mktemp("odometry"), fmt="mcap")
+
+
+def test_wheel_odometry_in_the_log_is_the_motion_prior(
+    odometry_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    assert _run(["slam2d", str(odometry_log), "-o", str(out)]) == 0
+    section = json.loads((out / "report.json").read_text())["slam2d"]
+    assert section["odometry"] == {"source": "/odom", "scans": section["scans"] - 1}
+    est = read_tum(out / "trajectory_2d.tum")
+    T = read_tum(odometry_log.parent / "gt_trajectory.tum").interpolate_matrices(
+        est.times, extrapolate=True
+    )
+    err = est.translations[:, :2] - T[:, :2, 3]
+    assert float(np.sqrt(np.mean(np.sum(err**2, axis=1)))) < 0.05
+    # turned off by the config; a topic of the wrong type is a one-line error
+    cfg = tmp_path / "no_odometry.yaml"
+    cfg.write_text("use_odometry: false\n")
+    assert _run(["slam2d", str(odometry_log), "-o", str(out), "--config", str(cfg)]) == 0
+    section = json.loads((out / "report.json").read_text())["slam2d"]
+    assert section["odometry"] == {"source": None, "scans": 0}
+    capsys.readouterr()
+    code = _run(
+        [
+            "slam2d",
+            str(odometry_log),
+            "-o",
+            str(tmp_path / "x"),
+            "--odometry-topic",
+            "/profiler/scan",
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("lasermap: error:") and "nav_msgs/msg/Odometry" in err
+    assert "\n" not in err.strip()
