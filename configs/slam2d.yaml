@@ -48,6 +48,10 @@ min_inlier_ratio: 0.6    # fewest inliers among the overlapping points
 max_rms: 0.05            # largest point-to-line RMS of the inliers, m
 max_prediction_gap: 1.0  # after a gap in the scans this long, predict no motion, s
 velocity_window: 1       # the prediction's velocity is the motion over this many matched scans
+max_acceleration: 3.0    # the velocity changes by at most this much per second between scans
+                         # (m/s², the sensor's own frame; 0 = unbounded). A walker reaches
+                         # ~2 m/s² starting, stopping and in the gait; along a corridor's axis, which
+                         # a few far returns observe, an unbounded velocity can run away with them
 stationary_range_change: 0.0 # zero-velocity detection: when the 90th percentile of the beam-wise
                          # range change to the last scan is below this (m), the pose is held and
                          # the velocity zeroed; 0 = off (≈ 3σ of the range noise when used)

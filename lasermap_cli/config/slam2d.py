@@ -76,6 +76,9 @@ class Slam2dConfig(StageConfig):
     velocity_window: int = Field(
         1, ge=1, description="velocity from the motion over this many scans"
     )
+    max_acceleration: float = Field(
+        3.0, ge=0, description="largest change of the sensor's velocity, m/s² (0: unbounded)"
+    )
     stationary_range_change: float = Field(
         0.0, ge=0, description="zero-velocity detection: 90th pct. range change below, m (0: off)"
     )

@@ -2,8 +2,8 @@
 
 Per scan (the reference system: a TSD grid SLAM without IMU or odometry):
 
-1. predict the sensor pose with constant velocity (``v`` from the last tracked scans; optional
-   zero-velocity detection from the raw range change), or with the log's wheel odometry when it
+1. predict the sensor pose with constant velocity (``v`` from the last tracked scans, its change
+   bounded by ``max_acceleration``; optional zero-velocity detection from the raw range change), or with the log's wheel odometry when it
    has one (`odometry`);
 2. ray-cast a virtual scan from the TSD grid at the last pose with the profiler's beams
    (`raycast`) — the model — and its normals (`model_scan`);
@@ -88,6 +88,7 @@ class Slam2dParams:
     max_rms: float = 0.05
     max_prediction_gap: float = 1.0
     velocity_window: int = 1
+    max_acceleration: float = 3.0
     stationary_range_change: float = 0.0
     submap_scans: int = 100
     loop_closure: bool = True
@@ -425,7 +426,13 @@ def run_slam2d(
             history.append((t_mid, new_pose.copy()))
             del history[: -p.velocity_window - 1]
             if len(history) >= 2 and history[-1][0] - history[0][0] > 1e-6:
-                vel = _velocity(history[0], history[-1])
+                measured = _velocity(history[0], history[-1])
+                if p.max_acceleration > 0 and dt > 0:
+                    # a bounded change of the translation velocity: along a direction that a
+                    # few far returns observe, ICP's pulls cannot accumulate into a runaway
+                    step = p.max_acceleration * dt
+                    measured[:2] = vel[:2] + np.clip(measured[:2] - vel[:2], -step, step)
+                vel = measured
         elif len(history) and t_mid - history[-1][0] > p.max_prediction_gap:
             history.clear()
         travelled += float(np.hypot(*(new_pose[:2] - pose[:2])))

@@ -4,9 +4,11 @@ Simulates the survey (the 3D scanner reduced to a token, slam2d does not read it
 `run_slam2d` in this process and measures wall and CPU time, scans/s, the peak RSS growth of the
 SLAM (VmHWM before/after) and the accuracy against ground truth (translational ATE and yaw RMSE
 of the profiler, aligned by the first pose, before and after loop closure). Also times the
-occupancy map. Writes tests/benchmarks/results/slam2d.json.
+occupancy map. Writes tests/benchmarks/results/slam2d.json (slam2d_seedN.json for another
+seed; with ``--odometry-rate`` the log also has drifting wheel odometry, used as the prior:
+slam2d_odometry*.json).
 
-    .venv/bin/python tests/benchmarks/bench_slam2d.py [--preset paper] [--seed 0]
+    .venv/bin/python tests/benchmarks/bench_slam2d.py [--preset paper] [--seed 0] [--odometry-rate 50]
 """
 
 from __future__ import annotations
@@ -52,11 +54,20 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", default="paper")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--odometry-rate", type=float, default=0.0)
     args = parser.parse_args()
+    name = "slam2d" + ("_odometry" if args.odometry_rate > 0 else "")
+    name += f"_seed{args.seed}" if args.seed else ""
+    results = RESULTS.with_name(f"{name}.json")
 
     from lasermap_cli.maps.occupancy import profiler_occupancy
     from lasermap_cli.simulate import preset_config, simulate_survey
-    from lasermap_cli.slam2d import base_trajectory, profiler_start_pose, run_slam2d
+    from lasermap_cli.slam2d import (
+        base_trajectory,
+        profiler_odometry,
+        profiler_start_pose,
+        run_slam2d,
+    )
 
     t0 = time.perf_counter()
     survey = simulate_survey(
@@ -66,6 +77,7 @@ def main() -> None:
             scanner_slice_rate=1.0,
             scanner_beams=2,
             occupancy_scan_step=1000,
+            odometry_rate=args.odometry_rate,
         )
     )
     sim_s = time.perf_counter() - t0
@@ -77,7 +89,8 @@ def main() -> None:
 
     rss0 = _vm_hwm_mb()
     t0, c0 = time.perf_counter(), time.process_time()
-    res = run_slam2d(scans, initial_pose=profiler_start_pose(T_bp))
+    odometry = profiler_odometry(survey.odometry, T_bp) if survey.odometry else None
+    res = run_slam2d(scans, initial_pose=profiler_start_pose(T_bp), odometry=odometry)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     rss1 = _vm_hwm_mb()
     t0 = time.perf_counter()
@@ -90,6 +103,8 @@ def main() -> None:
         "stage": "slam2d",
         "preset": args.preset,
         "seed": args.seed,
+        "odometry_rate_hz": args.odometry_rate,
+        "odometry_scans": res.odometry_scans,
         "scans": len(scans),
         "beams": len(scans[0].ranges),
         "points": int(sum(int(s.valid.sum()) for s in scans)),
@@ -114,8 +129,8 @@ def main() -> None:
             "python": platform.python_version(),
         },
     }
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(result, indent=2) + "\n")
+    results.parent.mkdir(parents=True, exist_ok=True)
+    results.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result, indent=2))
 
 

@@ -51,10 +51,10 @@ def test_odometry_carries_the_pose_along_a_featureless_corridor() -> None:
     without = run_slam2d(scans, initial_pose=truth[0])
     with_odometry = run_slam2d(scans, initial_pose=truth[0], odometry=odometry)
     assert with_odometry.odometry_scans == len(scans) - 1 and without.odometry_scans == 0
-    along = [float(np.abs(r.poses[-1, 0] - truth[-1, 0])) for r in (without, with_odometry)]
+    along = [float(np.abs(r.poses[:, 0] - truth[:, 0]).max()) for r in (without, with_odometry)]
     across = float(np.abs(with_odometry.poses[:, 1] - truth[:, 1]).max())
     walked = float(truth[-1, 0] - truth[0, 0])  # 16.3 m
-    # constant velocity cannot follow the speed changes (2 m behind); with odometry the end is
+    # constant velocity cannot follow the speed changes (metres off); with odometry the walk is
     # off by about the odometry's own 2 % scale error
     assert along[0] > 1.0, along
     assert along[1] < 0.025 * walked, along
