@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
 from lasermap_cli.io.records import OdometrySample
 from lasermap_cli.slam2d.posegraph import compose_pose, relative_pose
@@ -72,8 +73,6 @@ def profiler_odometry(
         times = np.array([s.stamp for s in rows], np.float64)
         T = np.zeros((len(rows), 4, 4))
         if rows:
-            from scipy.spatial.transform import Rotation
-
             T[:, :3, :3] = Rotation.from_quat(np.array([s.rotation_xyzw for s in rows])).as_matrix()
             T[:, :3, 3] = np.array([s.translation for s in rows])
             T[:, 3, 3] = 1.0

@@ -16,8 +16,8 @@ from lasermap_cli.io.trajectories import read_tum
 from lasermap_cli.simulate import preset_config, simulate_survey, write_survey
 
 
-@pytest.fixture(scope="module")
-def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def _tiny_log(folder: Path, **overrides: float) -> Path:
+    """An 8 s tiny survey as MCAP (the 3D scanner reduced to a token: slam2d does not read it)."""
     survey = simulate_survey(
         preset_config(
             "tiny",
@@ -26,9 +26,15 @@ def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
             scanner_slice_rate=2.0,
             scanner_beams=2,
             occupancy_scan_step=20,
+            **overrides,
         )
     )
-    return write_survey(survey, tmp_path_factory.mktemp("survey"), fmt="mcap")
+    return write_survey(survey, folder, fmt="mcap")
+
+
+@pytest.fixture(scope="module")
+def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _tiny_log(tmp_path_factory.mktemp("survey"))
 
 
 def _run(argv: list[str]) -> int:
@@ -91,18 +97,7 @@ def test_unknown_topic_and_bad_config_are_one_line_errors(
 
 @pytest.fixture(scope="module")
 def odometry_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    survey = simulate_survey(
-        preset_config(
-            "tiny",
-            duration=8.0,
-            seed=1,
-            scanner_slice_rate=2.0,
-            scanner_beams=2,
-            occupancy_scan_step=20,
-            odometry_rate=50.0,
-        )
-    )
-    return write_survey(survey, tmp_path_factory.mktemp("odometry"), fmt="mcap")
+    return _tiny_log(tmp_path_factory.mktemp("odometry"), odometry_rate=50.0)
 
 
 def test_wheel_odometry_in_the_log_is_the_motion_prior(
