@@ -73,15 +73,27 @@ class LoopMatch:
     information: F64  # (3, 3) normalised JᵀJ per inlier in (x, y, yaw·radius) → (x, y, yaw)
 
 
-def _icp(target: PointMap, src: F64, pose: F64, gates: tuple[float, ...]) -> tuple[F64, F64]:
-    for gate in gates:
+def _icp(
+    target: PointMap,
+    src: F64,
+    pose: F64,
+    gates: tuple[float, ...],
+    *,
+    coarse_stride: int = 4,
+    tolerance: float = 1e-4,
+) -> tuple[F64, F64]:
+    """Point-to-line ICP of ``src`` onto ``target`` through the shrinking ``gates`` (3 steps
+    each, fewer once a step is below ``tolerance``); the gates before the last use every
+    ``coarse_stride``-th source point (the coarse alignment needs no full density)."""
+    coarse = src[:: max(1, coarse_stride)]
+    for level, gate in enumerate(gates):
+        pts = coarse if level < len(gates) - 1 and len(coarse) >= 50 else src
         for _ in range(3):
-            c, s = math.cos(pose[2]), math.sin(pose[2])
-            q = src @ np.array([[c, s], [-s, c]]) + pose[:2]
+            q = _moved(pts, pose)
             d, idx = target.tree.query(q, distance_upper_bound=gate)
             ok = np.isfinite(d)
             if ok.sum() < 10:
-                return pose, q
+                return pose, _moved(src, pose)
             m = target.points[idx[ok]]
             nrm = target.normals[idx[ok]]
             qo = q[ok]
@@ -94,9 +106,16 @@ def _icp(target: PointMap, src: F64, pose: F64, gates: tuple[float, ...]) -> tup
             # damping keeps the guess along directions the overlap does not observe
             H = (J * w[:, None]).T @ J + 1e-2 * len(e) * np.diag([1.0, 1.0, 0.0]) + 1e-9 * np.eye(3)
             g = (J * w[:, None]).T @ e
-            pose = pose - np.linalg.solve(H, g)
+            step = np.linalg.solve(H, g)
+            pose = pose - step
+            if np.all(np.abs(step) < tolerance):
+                break
+    return pose, _moved(src, pose)
+
+
+def _moved(points: F64, pose: F64) -> F64:
     c, s = math.cos(pose[2]), math.sin(pose[2])
-    return pose, src @ np.array([[c, s], [-s, c]]) + pose[:2]
+    return points @ np.array([[c, s], [-s, c]]) + pose[:2]
 
 
 def match_submaps(
