@@ -145,6 +145,11 @@ def run_stage(
                 progress=advance,
             )
         slam_wall = time.perf_counter() - slam_start
+        if odometry is not None and result.odometry_scans == 0:
+            logger.warning(
+                "slam2d: the odometry (%s) covers none of the scans' times; constant velocity used",
+                odometry_source,
+            )
         if not np.any([s.matched for s in result.status]):
             raise StageError(f"slam2d: no scan of {topic} could be matched")
         trajectory = base_trajectory(result.times, result.poses, T_base_profiler)

@@ -69,7 +69,7 @@ def profiler_odometry(
         times = np.asarray(samples[0], np.float64)
         base = planar_poses(np.asarray(samples[1], np.float64))
     else:
-        rows = sorted(samples, key=lambda s: s.stamp)
+        rows = list(samples)
         times = np.array([s.stamp for s in rows], np.float64)
         T = np.zeros((len(rows), 4, 4))
         if rows:
@@ -77,7 +77,12 @@ def profiler_odometry(
             T[:, :3, 3] = np.array([s.translation for s in rows])
             T[:, 3, 3] = 1.0
         base = planar_poses(T) if rows else np.zeros((0, 3))
-    keep = np.concatenate([[True], np.diff(times) > 0]) if len(times) else np.zeros(0, bool)
+    # time order, one sample per stamp, no non-finite poses (a corrupt message is skipped)
+    order = np.argsort(times, kind="stable")
+    times, base = times[order], base[order]
+    keep = np.all(np.isfinite(base), axis=1) & np.isfinite(times)
     times, base = times[keep], base[keep]
+    unique = np.concatenate([[True], np.diff(times) > 0]) if len(times) else np.zeros(0, bool)
+    times, base = times[unique], base[unique]
     prof = compose_pose(base, np.broadcast_to(profiler_start_pose(T_base_profiler), base.shape))
     return ProfilerOdometry(times, np.asarray(prof, np.float64), max_gap)

@@ -72,6 +72,12 @@ def test_odometry_samples_interpolate_and_report_gaps() -> None:
     assert np.allclose(odo.pose_at(0.0), [0.5, 0.0, 0.0])
     assert odo.motion(0.15, 0.5) is None  # 0.8 s between samples: no odometry there
     assert odo.motion(-1.0, 0.1) is None
+    # unordered samples and a corrupt (NaN) one: sorted, and the bad one skipped
+    T_bad = T.copy()
+    T_bad[1, 0, 3] = np.nan
+    odo = profiler_odometry((times[::-1], T_bad[::-1]), np.eye(4))
+    assert np.array_equal(odo.times, [0.0, 0.2, 1.0])
+    assert np.allclose(odo.motion(0.0, 0.1), [0.1, 0.0, 0.0])
 
 
 def test_the_tf_chain_odom_to_base_link_is_used_when_there_is_no_odometry_topic() -> None:
