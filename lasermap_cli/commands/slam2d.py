@@ -43,9 +43,10 @@ def slam2d(
     ),
 ) -> None:
     """Track the horizontal profiler with a TSD-grid SLAM (RANSAC + point-to-line ICP, no IMU or
-    odometry needed; wheel odometry in the log is used as the motion prior), close loops between submaps, and write OUT/trajectory_2d.tum (base_link in
-    map at each scan's mid time), OUT/map_2d.pgm + map_2d.yaml (map_server), OUT/map_2d.png and
-    the "slam2d" section of OUT/report.json.
+    odometry needed; wheel odometry in the log becomes the motion prior), close loops between
+    submaps, and write OUT/trajectory_2d.tum (base_link in map at each scan's mid time),
+    OUT/map_2d.pgm + map_2d.yaml (map_server), OUT/map_2d.png and the "slam2d" section of
+    OUT/report.json.
 
     Example:
 
@@ -231,7 +232,8 @@ def log_odometry(
 ) -> tuple[Any, str | None]:
     """The odometry prior of the open log as (`ProfilerOdometry`, source name): ``topic``
     (nav_msgs/Odometry), else the log's only Odometry topic, else a dynamic /tf chain
-    odom → ``base_frame``; (None, None) when the log has none."""
+    ``odom`` → ``base_frame`` (REP 105 frame names; sampled at 50 Hz); (None, None) when the
+    log has none."""
     import logging
 
     import numpy as np
