@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from lasermap_cli.geometry.se3 import from_rotation_translation
 from lasermap_cli.io.records import OdometrySample
 from lasermap_cli.slam2d.posegraph import compose_pose, relative_pose
 from lasermap_cli.slam2d.trajectory import planar_poses, profiler_start_pose
@@ -71,12 +72,11 @@ def profiler_odometry(
     else:
         rows = list(samples)
         times = np.array([s.stamp for s in rows], np.float64)
-        T = np.zeros((len(rows), 4, 4))
+        base = np.zeros((0, 3))
         if rows:
-            T[:, :3, :3] = Rotation.from_quat(np.array([s.rotation_xyzw for s in rows])).as_matrix()
-            T[:, :3, 3] = np.array([s.translation for s in rows])
-            T[:, 3, 3] = 1.0
-        base = planar_poses(T) if rows else np.zeros((0, 3))
+            rotation = Rotation.from_quat(np.array([s.rotation_xyzw for s in rows]))
+            T = from_rotation_translation(rotation, np.array([s.translation for s in rows]))
+            base = planar_poses(T)
     # time order, one sample per stamp, no non-finite poses (a corrupt message is skipped)
     order = np.argsort(times, kind="stable")
     times, base = times[order], base[order]

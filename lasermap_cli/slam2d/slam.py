@@ -3,8 +3,8 @@
 Per scan (the reference system: a TSD grid SLAM without IMU or odometry):
 
 1. predict the sensor pose with constant velocity (``v`` from the last tracked scans, its change
-   bounded by ``max_acceleration``; optional zero-velocity detection from the raw range change), or with the log's wheel odometry when it
-   has one (`odometry`);
+   bounded by ``max_acceleration``; optional zero-velocity detection from the raw range
+   change), or with the log's wheel odometry when it has one (`odometry`);
 2. ray-cast a virtual scan from the TSD grid at the last pose with the profiler's beams
    (`raycast`) — the model — and its normals (`model_scan`);
 3. pre-register with RANSAC (`ransac_2d`; the prediction competes as the identity) — by default
