@@ -61,10 +61,10 @@ class ModelScan:
         b = np.where(inb, b, 0)
         ok = inb & self.valid[b]
         diff = points[:, None, :] - self.points[b]
-        dist = np.where(ok, np.hypot(diff[..., 0], diff[..., 1]), np.inf)
-        k = np.argmin(dist, axis=1)
+        d2 = np.where(ok, diff[..., 0] ** 2 + diff[..., 1] ** 2, np.inf)
+        k = np.argmin(d2, axis=1)
         rows = np.arange(len(points))
-        best_d = dist[rows, k]
+        best_d = np.sqrt(d2[rows, k])
         best = np.where(np.isfinite(best_d), b[rows, k], -1)
         return best, best_d
 

@@ -25,9 +25,10 @@ def voxel_downsample(points: F64, voxel: float) -> F64:
     """One point (the mean) per ``voxel``-sized square cell."""
     if len(points) == 0:
         return points.reshape(0, 2)
-    keys = np.floor(points / voxel).astype(np.int64)
-    _, inv, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    inv = inv.reshape(-1)
+    cells = np.floor(points / voxel).astype(np.int64)
+    cells -= cells.min(axis=0)
+    keys = cells[:, 0] * (int(cells[:, 1].max()) + 1) + cells[:, 1]  # one integer per cell
+    _, inv, counts = np.unique(keys, return_inverse=True, return_counts=True)
     sums = np.zeros((len(counts), 2))
     np.add.at(sums, inv, points)
     return sums / counts[:, None]

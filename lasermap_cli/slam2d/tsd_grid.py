@@ -2,7 +2,8 @@
 
 The grid stores, per cell, the projective signed distance to the nearest surface along the
 sensor ray (metres, positive in front of the surface, truncated to ±``truncation``) and an
-integration weight; weight 0 means unknown. Integration follows Newcombe et al. 2011
+integration weight; weight 0 means unknown (its signed distance is NaN, so that a lookup needs
+no second gather to know whether a cell is known). Integration follows Newcombe et al. 2011
 (KinectFusion, eq. 7–9: back-project the cell centre into the scan, ``sdf = r_beam − |c − o|``,
 weighted running average with a weight cap), restricted to the cells near the measured points.
 The grid grows in whole tiles as surveys extend; cell indices stay global (``floor(x / cell)``).
@@ -78,8 +79,8 @@ class TsdGrid:
             gy_lo = min(gy_lo, self.gy0)
             gx_hi = max(gx_hi, self.gx0 + cols)
             gy_hi = max(gy_hi, self.gy0 + rows)
-        sdf = np.zeros((gy_hi - gy_lo, gx_hi - gx_lo), np.float32)
-        weight = np.zeros_like(sdf)
+        sdf = np.full((gy_hi - gy_lo, gx_hi - gx_lo), np.nan, np.float32)
+        weight = np.zeros_like(sdf, np.float32)
         if rows and cols:
             r0, c0 = self.gy0 - gy_lo, self.gx0 - gx_lo
             sdf[r0 : r0 + rows, c0 : c0 + cols] = self.sdf
@@ -118,14 +119,12 @@ class TsdGrid:
         inside = (i >= 0) & (j >= 0) & (i < cols - 1) & (j < rows - 1)
         idx = np.where(inside, j * cols + i, 0).astype(np.intp)
         sdf = self.sdf.ravel()
-        w = self.weight.ravel()
-        ok = (
-            inside & (w[idx] > 0) & (w[idx + 1] > 0) & (w[idx + cols] > 0) & (w[idx + cols + 1] > 0)
-        )
+        # unknown cells hold NaN: the interpolated value is finite only where all 4 are known
         value = (sdf[idx] * (1 - fu) + sdf[idx + 1] * fu) * (1 - fv) + (
             sdf[idx + cols] * (1 - fu) + sdf[idx + cols + 1] * fu
         ) * fv
-        return value.astype(np.float64), ok
+        ok = inside & np.isfinite(value)
+        return np.where(ok, value, 0.0), ok
 
     def weight_at(self, xy: F64) -> F64:
         """Integration weight of the cell containing each of the (N, 2) points (0 outside)."""
@@ -253,6 +252,6 @@ def integrate_scan(
         W = g.weight.ravel()
         w_old = W[flat]
         w_new = w_old + 1.0
-        S[flat] = (S[flat] * w_old + d) / w_new
+        S[flat] = np.where(w_old > 0, (S[flat] * w_old + d) / w_new, d)
         W[flat] = np.minimum(w_new, g.max_weight)
     return len(d)

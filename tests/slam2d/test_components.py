@@ -53,13 +53,14 @@ def test_integration_touches_only_cells_near_the_returns_and_raycast_finds_the_w
 
 def test_grid_grows_in_tiles_and_keeps_its_content() -> None:
     grid = _grid_from(np.array([6.0, 1.5, 0.3]), scans=1)
-    before = grid.sdf.copy(), grid.weight.sum()
-    x0, y0 = grid.origin
+    before = float(np.nansum(grid.sdf)), float(grid.weight.sum())
     grid.ensure(-30.0, -20.0, 40.0, 30.0)
     assert grid.origin[0] <= -30.0 and grid.origin[1] <= -20.0
-    assert grid.weight.sum() == pytest.approx(before[1])
+    assert float(np.nansum(grid.sdf)) == pytest.approx(before[0])
+    assert float(grid.weight.sum()) == pytest.approx(before[1])
     assert grid.shape[0] % grid.tile == 0 and grid.shape[1] % grid.tile == 0
-    del x0, y0
+    # unknown cells (weight 0) hold NaN, known ones a finite distance
+    np.testing.assert_array_equal(np.isnan(grid.sdf), grid.weight == 0)
 
 
 def _model_and_scene(true_pose: np.ndarray, model_pose: np.ndarray):  # type: ignore[no-untyped-def]
