@@ -9,6 +9,7 @@ pitch nod at the step frequency, a little sideways sway, all scaled by the walki
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -269,20 +270,47 @@ def carrier_trajectory(
 
 @dataclass(frozen=True)
 class PeopleModel:
-    """People walking closed paths at constant speed: `centres(times)` → (N, P, 2)."""
+    """People walking closed paths at constant speed: `centres(times)` → (N, P, 2).
+
+    With ``carrier`` (times → (N, 2) positions of the surveyor, same frame) a person who would
+    come closer than ``clearance`` (centre to carrier) steps aside onto that circle and back
+    onto the path once past: people do not walk through the surveyor (and the scanners).
+    """
 
     paths: tuple[ClosedPath, ...]
     offsets: F64  # arc length at t0, m
     speeds: F64  # signed m/s (negative: walking the loop backwards)
     t0: float
+    carrier: Callable[[F64], F64] | None = None
+    clearance: float = 0.0
 
     def centres(self, times: F64) -> F64:
         times = np.asarray(times, dtype=np.float64)
         out = np.empty((len(times), len(self.paths), 2))
         for i, path in enumerate(self.paths):
             s = self.offsets[i] + self.speeds[i] * (times - self.t0)
-            xy, _ = path.at(s)
+            xy, heading = path.at(s)
             out[:, i] = xy
+            if self.carrier is not None and self.clearance > 0:
+                out[:, i] = self._step_aside(xy, heading, self.carrier(times))
+        return out
+
+    def _step_aside(self, xy: F64, heading: F64, carrier: F64) -> F64:
+        """``xy`` moved sideways (across the walking direction) onto the ``clearance`` circle
+        around ``carrier`` where it is inside it, on the side the person passes on (their
+        left when the path runs straight through the carrier)."""
+        forward = np.column_stack([np.cos(heading), np.sin(heading)])
+        left = np.column_stack([-forward[:, 1], forward[:, 0]])
+        away = xy - carrier
+        along = np.einsum("ij,ij->i", away, forward)
+        across = np.einsum("ij,ij->i", away, left)
+        close = along**2 + across**2 < self.clearance**2
+        if not close.any():
+            return xy
+        side = np.where(across >= 0.0, 1.0, -1.0)
+        lateral = side * np.sqrt(np.maximum(self.clearance**2 - along**2, 0.0))
+        out = xy.copy()
+        out[close] = (carrier + along[:, None] * forward + lateral[:, None] * left)[close]
         return out
 
     @classmethod

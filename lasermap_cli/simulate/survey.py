@@ -53,6 +53,9 @@ SCANNER_TOPIC = "/scanner/points"
 TILT_TOPIC = "/tilt/scan"
 JOINT_TOPIC = "/joint_states"
 ODOMETRY_TOPIC = "/odom"
+# people keep this distance (centre to the carrier's base_link) instead of walking through the
+# surveyor: 0.2 m of their radius, about 0.4 m of the carrier and the rig
+PEOPLE_CLEARANCE = 0.6
 TILT_JOINT = "tilt_joint"
 F64 = NDArray[np.float64]
 
@@ -191,7 +194,11 @@ def simulate_survey(
     trajectory = Trajectory(
         traj_b.times, undo * traj_b.rotations, np.column_stack([xy, traj_b.translations[:, 2]])
     )
-    people = PeopleModel.random(config.people, config.start_time, rng_people)
+    people = replace(
+        PeopleModel.random(config.people, config.start_time, rng_people),
+        carrier=lambda times: traj_b.interpolate_matrices(times)[:, :2, 3],
+        clearance=PEOPLE_CLEARANCE,
+    )
     scene = _move_scene(building_floor(people.centres if config.people > 0 else None), x0, y0, yaw0)
 
     gt_rig = true_rig(config.variant)

@@ -80,7 +80,8 @@ def main() -> None:
     print(
         f"{len(scans)} scans, {len(scans) / wall:.0f} scans/s, error RMS "
         f"{np.sqrt(np.mean(norm**2)) * 100:.1f} cm, max {norm.max() * 100:.1f} cm at "
-        f"{t[norm.argmax()]:.2f} s, {len(result.loops)} loop closures, "
+        f"{t[norm.argmax()]:.2f} s, {len(result.loops)} loop closures "
+        f"({result.loop_candidates} candidates), {result.stationary_scans} stationary, "
         f"{sum(not s.matched for s in result.status)} scans not matched"
     )
     for start in np.arange(0.0, t[-1], args.every):

@@ -320,3 +320,30 @@ def test_bad_options_are_one_line_errors(tiny_survey: SimulatedSurvey, tmp_path:
     ):
         write_survey(tiny_survey, tmp_path, "bag", compression="zstd")
     assert not (tmp_path / "survey.bag").exists()
+
+
+def test_people_step_aside_instead_of_walking_through_the_surveyor() -> None:
+    """A person whose loop passes right through the (standing) carrier keeps the clearance
+    and is back on the loop once past."""
+    from lasermap_cli.simulate.motion import PeopleModel, smooth_route
+
+    loop = smooth_route([(-5.0, 0.0), (5.0, 0.0), (5.0, 4.0), (-5.0, 4.0)])
+    lower = loop.xy[loop.xy[:, 1] < 2.0]
+    carrier_xy = lower[np.argmin(np.abs(lower[:, 0]))]  # on the loop's lower straight
+    free = PeopleModel((loop,), np.zeros(1), np.array([1.2]), 0.0)
+    polite = PeopleModel(
+        (loop,),
+        np.zeros(1),
+        np.array([1.2]),
+        0.0,
+        carrier=lambda t: np.repeat(carrier_xy[None], len(t), axis=0),
+        clearance=0.6,
+    )
+    times = np.linspace(0.0, loop.length / 1.2, 2000)
+    a, b = free.centres(times)[:, 0], polite.centres(times)[:, 0]
+    assert np.hypot(*(a - carrier_xy).T).min() < 0.05  # the loop goes through the carrier
+    gap = np.hypot(*(b - carrier_xy).T)
+    assert gap.min() >= 0.6 - 1e-9
+    away = np.hypot(*(a - carrier_xy).T) > 0.6
+    np.testing.assert_allclose(b[away], a[away])
+    assert np.max(np.hypot(*np.diff(b, axis=0).T)) < 0.7  # no teleport: at most the clearance

@@ -1,0 +1,125 @@
+"""slam2d accuracy over many simulated walks: how often the issue's target holds, not only on one.
+
+Simulates the preset (default ``sample``) for each seed (the 3D scanner reduced to a token,
+slam2d does not read it), runs `run_slam2d` and reports, per seed, the translational ATE RMSE
+and maximum and the yaw RMSE of the profiler (aligned by the first pose), before and after loop
+closure; then how many seeds meet the target (ATE ≤ 3 cm, yaw ≤ 0.5°) and the median. Seeds run
+in parallel processes (``--workers``). Writes tests/benchmarks/results/slam2d_seeds.json.
+
+    .venv/bin/python tests/benchmarks/bench_slam2d_seeds.py [--preset sample] [--seeds 0-9] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results" / "slam2d_seeds.json"
+ATE_TARGET_M = 0.03
+YAW_TARGET_DEG = 0.5
+
+
+def _errors(est: np.ndarray, gt: np.ndarray) -> dict[str, float]:
+    d = est[:, :2] - gt[:, :2]
+    dyaw = np.mod(est[:, 2] - gt[:, 2] + math.pi, 2 * math.pi) - math.pi
+    return {
+        "ate_rmse_m": round(float(np.sqrt(np.mean(np.sum(d**2, axis=1)))), 4),
+        "ate_max_m": round(float(np.hypot(d[:, 0], d[:, 1]).max()), 4),
+        "yaw_rmse_deg": round(math.degrees(float(np.sqrt(np.mean(dyaw**2)))), 3),
+    }
+
+
+def _seeds(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        lo, _, hi = part.partition("-")
+        out.extend(range(int(lo), int(hi or lo) + 1))
+    return out
+
+
+def _one(preset: str, seed: int) -> dict[str, Any]:
+    from lasermap_cli.simulate import preset_config, simulate_survey
+    from lasermap_cli.slam2d import profiler_start_pose, run_slam2d
+
+    survey = simulate_survey(
+        preset_config(
+            preset, seed=seed, scanner_slice_rate=1.0, scanner_beams=2, occupancy_scan_step=1000
+        )
+    )
+    scans = survey.profiler_scans
+    T_bp = survey.gt_rig.sensor("profiler").T_base_sensor
+    tm = np.array([s.stamp + s.time_increment * (len(s.ranges) - 1) / 2 for s in scans])
+    T = survey.gt_trajectory.interpolate_matrices(tm, extrapolate=True) @ T_bp
+    gt = np.column_stack([T[:, 0, 3], T[:, 1, 3], np.arctan2(T[:, 1, 0], T[:, 0, 0])])
+    started = time.perf_counter()
+    res = run_slam2d(scans, initial_pose=profiler_start_pose(T_bp))
+    wall = time.perf_counter() - started
+    after = _errors(res.poses, gt)
+    return {
+        "seed": seed,
+        "scans": len(scans),
+        "matched": int(sum(s.matched for s in res.status)),
+        "loop_closures": len(res.loops),
+        "scans_per_s": round(len(scans) / wall, 1),
+        "accuracy_odometry": _errors(res.poses_odometry, gt),
+        "accuracy": after,
+        "meets_target": after["ate_rmse_m"] <= ATE_TARGET_M
+        and after["yaw_rmse_deg"] <= YAW_TARGET_DEG,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", default="sample")
+    parser.add_argument("--seeds", default="0-9", help="e.g. 0-9 or 0,3,11")
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    seeds = _seeds(args.seeds)
+    started = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
+        runs = list(pool.map(_one, [args.preset] * len(seeds), seeds))
+    ate = np.array([r["accuracy"]["ate_rmse_m"] for r in runs])
+    result: dict[str, Any] = {
+        "stage": "slam2d",
+        "preset": args.preset,
+        "seeds": seeds,
+        "target": {"ate_rmse_m": ATE_TARGET_M, "yaw_rmse_deg": YAW_TARGET_DEG},
+        "meet_target": int(sum(r["meets_target"] for r in runs)),
+        "ate_rmse_median_m": round(float(np.median(ate)), 4),
+        "ate_rmse_worst_m": round(float(ate.max()), 4),
+        "wall_s": round(time.perf_counter() - started, 1),
+        "runs": runs,
+        "machine": {
+            "platform": platform.platform(),
+            "processor": platform.processor() or platform.machine(),
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+        },
+    }
+    out = (
+        RESULTS
+        if args.preset == "sample"
+        else RESULTS.with_name(f"slam2d_seeds_{args.preset}.json")
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps({k: v for k, v in result.items() if k != "runs"}, indent=2))
+    for r in runs:
+        a = r["accuracy"]
+        print(
+            f"seed {r['seed']:3d}: ATE {a['ate_rmse_m'] * 100:6.1f} cm (max {a['ate_max_m'] * 100:6.1f}), "
+            f"yaw {a['yaw_rmse_deg']:.2f}°, {'ok' if r['meets_target'] else 'MISSES'}"
+        )
+
+
+if __name__ == "__main__":
+    main()
