@@ -287,30 +287,31 @@ class PeopleModel:
     def centres(self, times: F64) -> F64:
         times = np.asarray(times, dtype=np.float64)
         out = np.empty((len(times), len(self.paths), 2))
+        avoid = self.carrier is not None and self.clearance > 0
+        carrier = self.carrier(times) if self.carrier is not None and avoid else None
         for i, path in enumerate(self.paths):
             s = self.offsets[i] + self.speeds[i] * (times - self.t0)
             xy, heading = path.at(s)
-            out[:, i] = xy
-            if self.carrier is not None and self.clearance > 0:
-                out[:, i] = self._step_aside(xy, heading, self.carrier(times))
+            out[:, i] = xy if carrier is None else self._step_aside(xy, heading, carrier)
         return out
 
     def _step_aside(self, xy: F64, heading: F64, carrier: F64) -> F64:
         """``xy`` moved sideways (across the walking direction) onto the ``clearance`` circle
         around ``carrier`` where it is inside it, on the side the person passes on (their
         left when the path runs straight through the carrier)."""
-        forward = np.column_stack([np.cos(heading), np.sin(heading)])
-        left = np.column_stack([-forward[:, 1], forward[:, 0]])
         away = xy - carrier
-        along = np.einsum("ij,ij->i", away, forward)
-        across = np.einsum("ij,ij->i", away, left)
-        close = along**2 + across**2 < self.clearance**2
-        if not close.any():
+        close = np.flatnonzero(away[:, 0] ** 2 + away[:, 1] ** 2 < self.clearance**2)
+        if len(close) == 0:
             return xy
+        h = heading[close]
+        forward = np.column_stack([np.cos(h), np.sin(h)])
+        left = np.column_stack([-forward[:, 1], forward[:, 0]])
+        along = np.einsum("ij,ij->i", away[close], forward)
+        across = np.einsum("ij,ij->i", away[close], left)
         side = np.where(across >= 0.0, 1.0, -1.0)
         lateral = side * np.sqrt(np.maximum(self.clearance**2 - along**2, 0.0))
         out = xy.copy()
-        out[close] = (carrier + along[:, None] * forward + lateral[:, None] * left)[close]
+        out[close] = carrier[close] + along[:, None] * forward + lateral[:, None] * left
         return out
 
     @classmethod

@@ -196,7 +196,9 @@ def simulate_survey(
     )
     people = replace(
         PeopleModel.random(config.people, config.start_time, rng_people),
-        carrier=lambda times: traj_b.interpolate_matrices(times)[:, :2, 3],
+        carrier=lambda times: np.column_stack(
+            [np.interp(times, traj_b.times, traj_b.translations[:, k]) for k in (0, 1)]
+        ),
         clearance=PEOPLE_CLEARANCE,
     )
     scene = _move_scene(building_floor(people.centres if config.people > 0 else None), x0, y0, yaw0)
