@@ -76,6 +76,14 @@ loop_sigma_xy: 0.03      # σ of a loop edge, m (its information keeps the regis
 loop_sigma_yaw_deg: 0.3  # its yaw σ, deg (a cap on the yaw information)
 seed: 0                  # seed of the RANSAC draws
 
+# --- report: weakly observed stretches (the corridor case; no effect on the tracking)
+weak_returns: 10.0       # a scan whose least observed direction is constrained by fewer than
+                         # about this many returns (smallest eigenvalue of the registration's JᵀJ)
+                         # is weakly observed: along that direction (a corridor's axis) the pose
+                         # rests mostly on the prediction
+weak_warning_s: 1.0      # stretches of weakly observed scans at least this long are listed in the
+                         # report and warned about (the map may be stretched or shortened there)
+
 # --- output map (map_2d.pgm/.yaml, rebuilt from the corrected trajectory)
 map_resolution: 0.05     # occupancy cell size, m
 map_scan_stride: 2       # the rays of every n-th scan carve free space

@@ -13,6 +13,8 @@ if TYPE_CHECKING:
     from lasermap_cli.config.slam2d import Slam2dConfig
     from lasermap_cli.progress import ProgressCallback
 
+_MAX_WARNINGS = 5  # weakly observed stretches warned about one by one (all are in the report)
+
 
 def slam2d(
     log: Path = typer.Argument(
@@ -179,6 +181,21 @@ def run_stage(
             run["end"],
             run["reason"],
         )
+    weak = _weak_stretches(result.status, cfg.weak_returns, cfg.weak_warning_s)
+    for run in weak[:_MAX_WARNINGS]:
+        logger.warning(
+            "slam2d: weakly observed from %.3f to %.3f s (%d scans; the least observed direction "
+            "held by ~%s returns): the position along it rests on the prediction%s",
+            run["start"],
+            run["end"],
+            run["scans"],
+            "no" if run["weakest_returns"] is None else f"{run['weakest_returns']:.0f}",
+            "" if odometry_source else " (wheel odometry would help: --odometry-topic)",
+        )
+    if len(weak) > _MAX_WARNINGS:
+        logger.warning(
+            "slam2d: %d more weakly observed stretches (report.json)", len(weak) - _MAX_WARNINGS
+        )
     matched = int(sum(s.matched for s in result.status))
     figures = clock.figures()
     content: dict[str, Any] = {
@@ -188,6 +205,8 @@ def run_stage(
         "failed_count": len(result.status) - matched,
         "failed": failed,
         "degenerate_scans": int(sum(s.degenerate > 0 for s in result.status)),
+        "weakly_observed": weak,
+        "weakly_observed_s": round(sum(r["end"] - r["start"] for r in weak), 3),
         "ransac_runs": result.ransac_runs,
         "odometry": {"source": odometry_source, "scans": result.odometry_scans},
         "submaps": len(result.submap_poses),
@@ -277,6 +296,32 @@ def log_odometry(
         return None, None
     T = tf.lookup_many("odom", base_frame, times)
     return profiler_odometry((times, T), T_base_profiler), f"/tf odom → {base_frame}"
+
+
+def _weak_stretches(
+    status: list[Any], min_returns: float, min_duration: float
+) -> list[dict[str, Any]]:
+    """Runs of consecutive scans, at least ``min_duration`` s long, whose registration held the
+    least observed direction with fewer than ``min_returns`` (unregistered scans count as weak):
+    start/end time, count and the smallest figure of the run."""
+    runs: list[dict[str, Any]] = []
+    current: list[Any] = []
+    for s in [*status, None]:
+        if s is not None and not (s.weakest_returns >= min_returns):  # NaN: not registered
+            current.append(s)
+            continue
+        if current and current[-1].time - current[0].time >= min_duration:
+            finite = [c.weakest_returns for c in current if c.weakest_returns == c.weakest_returns]
+            runs.append(
+                {
+                    "start": round(current[0].time, 6),
+                    "end": round(current[-1].time, 6),
+                    "scans": len(current),
+                    "weakest_returns": round(min(finite), 1) if finite else None,
+                }
+            )
+        current = []
+    return runs
 
 
 def _failures(status: list[Any]) -> list[dict[str, Any]]:

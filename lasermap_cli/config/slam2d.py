@@ -105,6 +105,13 @@ class Slam2dConfig(StageConfig):
     loop_sigma_xy: float = Field(0.03, gt=0, description="σ of a loop edge, m")
     loop_sigma_yaw_deg: float = Field(0.3, gt=0, description="its yaw σ, deg")
     seed: int = Field(0, description="seed of the RANSAC draws")
+    # report: weakly observed stretches
+    weak_returns: float = Field(
+        10.0, ge=0, description="fewer returns constrain the weakest direction: weakly observed"
+    )
+    weak_warning_s: float = Field(
+        1.0, gt=0, description="weakly observed stretches this long are reported, s"
+    )
     # output map
     map_resolution: float = Field(0.05, gt=0, description="occupancy map cell size, m")
     map_scan_stride: int = Field(2, ge=1, description="rays of every n-th scan carve free space")

@@ -116,6 +116,9 @@ class ScanStatus:
     rms: float
     degenerate: int
     submap: int
+    # smallest eigenvalue of the registration's translational JᵀJ: about how many returns
+    # constrain the least observed direction (a corridor's axis); NaN when not registered
+    weakest_returns: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -483,6 +486,7 @@ def run_slam2d(
                 rms=res.rms if res is not None else float("nan"),
                 degenerate=res.degenerate if res is not None else 0,
                 submap=scan_submap[-1],
+                weakest_returns=_weakest(res),
             )
         )
         if progress is not None:
@@ -573,6 +577,13 @@ def _static_beams(
     moving[blob] = share[lab] < 0.5
     keep = valid & ~moving
     return keep if keep.sum() >= max(p.min_points, valid.sum() // 2) else valid
+
+
+def _weakest(res: IcpResult | None) -> float:
+    """Smallest eigenvalue of the translational block of ``res.information`` (NaN: none)."""
+    if res is None or not np.all(np.isfinite(res.information)):
+        return math.nan
+    return float(np.linalg.eigvalsh(res.information[:2, :2])[0])
 
 
 def _good(p: Slam2dParams, res: IcpResult) -> bool:

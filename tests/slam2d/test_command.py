@@ -66,6 +66,11 @@ def test_slam2d_writes_trajectory_map_png_and_report(
     assert section["scans"] == len(est) and section["matched"] == section["scans"]
     for key in ("failed", "loop_closures", "wall_s", "scans_per_s", "peak_rss_mb"):
         assert key in section
+    for run in section["weakly_observed"]:
+        assert run["end"] - run["start"] >= 1.0 and run["weakest_returns"] < 10.0
+    assert section["weakly_observed_s"] == pytest.approx(
+        sum(r["end"] - r["start"] for r in section["weakly_observed"]), abs=1e-3
+    )
 
 
 def test_config_and_rig_options(log: Path, tmp_path: Path) -> None:
