@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import time
@@ -22,20 +21,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from bench_slam2d import _errors  # run as a script: this folder is on sys.path
 
 RESULTS = Path(__file__).resolve().parent / "results" / "slam2d_seeds.json"
 ATE_TARGET_M = 0.03
 YAW_TARGET_DEG = 0.5
-
-
-def _errors(est: np.ndarray, gt: np.ndarray) -> dict[str, float]:
-    d = est[:, :2] - gt[:, :2]
-    dyaw = np.mod(est[:, 2] - gt[:, 2] + math.pi, 2 * math.pi) - math.pi
-    return {
-        "ate_rmse_m": round(float(np.sqrt(np.mean(np.sum(d**2, axis=1)))), 4),
-        "ate_max_m": round(float(np.hypot(d[:, 0], d[:, 1]).max()), 4),
-        "yaw_rmse_deg": round(math.degrees(float(np.sqrt(np.mean(dyaw**2)))), 3),
-    }
 
 
 def _seeds(text: str) -> list[int]:
