@@ -182,15 +182,17 @@ def run_stage(
             run["reason"],
         )
     weak = _weak_stretches(result.status, cfg.weak_returns, cfg.weak_warning_s)
+    first_time = result.status[0].time if result.status else 0.0
     for run in weak[:_MAX_WARNINGS]:
         logger.warning(
-            "slam2d: weakly observed from %.3f to %.3f s (%d scans; the least observed direction "
-            "held by ~%s returns): the position along it rests on the prediction%s",
-            run["start"],
-            run["end"],
+            "slam2d: weakly observed %.1f–%.1f s into the log (%d scans; ~%s returns hold the "
+            "least observed direction, e.g. a corridor's axis): the position along it rests on "
+            "the prediction%s",
+            max(run["start"] - first_time, 0.0),
+            run["end"] - first_time,
             run["scans"],
             "no" if run["weakest_returns"] is None else f"{run['weakest_returns']:.0f}",
-            "" if odometry_source else " (wheel odometry would help: --odometry-topic)",
+            "" if odometry_source else "; wheel odometry would help (--odometry-topic)",
         )
     if len(weak) > _MAX_WARNINGS:
         logger.warning(
