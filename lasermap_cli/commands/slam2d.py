@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -313,7 +314,7 @@ def _weak_stretches(
             current.append(s)
             continue
         if current and current[-1].time - current[0].time >= min_duration:
-            finite = [c.weakest_returns for c in current if c.weakest_returns == c.weakest_returns]
+            finite = [c.weakest_returns for c in current if math.isfinite(c.weakest_returns)]
             runs.append(
                 {
                     "start": round(current[0].time, 6),

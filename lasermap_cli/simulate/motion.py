@@ -287,8 +287,7 @@ class PeopleModel:
     def centres(self, times: F64) -> F64:
         times = np.asarray(times, dtype=np.float64)
         out = np.empty((len(times), len(self.paths), 2))
-        avoid = self.carrier is not None and self.clearance > 0
-        carrier = self.carrier(times) if self.carrier is not None and avoid else None
+        carrier = self.carrier(times) if self.carrier is not None and self.clearance > 0 else None
         for i, path in enumerate(self.paths):
             s = self.offsets[i] + self.speeds[i] * (times - self.t0)
             xy, heading = path.at(s)
