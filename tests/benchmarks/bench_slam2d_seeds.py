@@ -4,9 +4,11 @@ Simulates the preset (default ``sample``) for each seed (the 3D scanner reduced 
 slam2d does not read it), runs `run_slam2d` and reports, per seed, the translational ATE RMSE
 and maximum and the yaw RMSE of the profiler (aligned by the first pose), before and after loop
 closure; then how many seeds meet the target (ATE ≤ 3 cm, yaw ≤ 0.5°) and the median. Seeds run
-in parallel processes (``--workers``). Writes tests/benchmarks/results/slam2d_seeds.json.
+in parallel processes (``--workers``); ``--set key=value`` changes a `Slam2dParams` default (to
+judge a change over many walks, not one). Writes tests/benchmarks/results/slam2d_seeds.json
+(with ``--set`` or another preset: a name that says so).
 
-    .venv/bin/python tests/benchmarks/bench_slam2d_seeds.py [--preset sample] [--seeds 0-9] [--workers 2]
+    .venv/bin/python tests/benchmarks/bench_slam2d_seeds.py [--preset sample] [--seeds 0-9] [--workers 2] [--set key=value]
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 from bench_slam2d import _errors  # run as a script: this folder is on sys.path
 
 RESULTS = Path(__file__).resolve().parent / "results" / "slam2d_seeds.json"
@@ -36,9 +39,10 @@ def _seeds(text: str) -> list[int]:
     return out
 
 
-def _one(preset: str, seed: int) -> dict[str, Any]:
+def _one(preset: str, seed: int, overrides: dict[str, Any]) -> dict[str, Any]:
     from lasermap_cli.simulate import preset_config, simulate_survey
     from lasermap_cli.slam2d import profiler_start_pose, run_slam2d
+    from lasermap_cli.slam2d.slam import Slam2dParams
 
     survey = simulate_survey(
         preset_config(
@@ -51,7 +55,7 @@ def _one(preset: str, seed: int) -> dict[str, Any]:
     T = survey.gt_trajectory.interpolate_matrices(tm, extrapolate=True) @ T_bp
     gt = np.column_stack([T[:, 0, 3], T[:, 1, 3], np.arctan2(T[:, 1, 0], T[:, 0, 0])])
     started = time.perf_counter()
-    res = run_slam2d(scans, initial_pose=profiler_start_pose(T_bp))
+    res = run_slam2d(scans, Slam2dParams(**overrides), initial_pose=profiler_start_pose(T_bp))
     wall = time.perf_counter() - started
     after = _errors(res.poses, gt)
     return {
@@ -72,16 +76,19 @@ def main() -> None:
     parser.add_argument("--preset", default="sample")
     parser.add_argument("--seeds", default="0-9", help="e.g. 0-9 or 0,3,11")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
     seeds = _seeds(args.seeds)
+    overrides = {k: yaml.safe_load(v) for k, v in (item.split("=", 1) for item in args.set)}
     started = time.perf_counter()
     with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        runs = list(pool.map(_one, [args.preset] * len(seeds), seeds))
+        runs = list(pool.map(_one, [args.preset] * len(seeds), seeds, [overrides] * len(seeds)))
     ate = np.array([r["accuracy"]["ate_rmse_m"] for r in runs])
     result: dict[str, Any] = {
         "stage": "slam2d",
         "preset": args.preset,
         "seeds": seeds,
+        "overrides": overrides,
         "target": {"ate_rmse_m": ATE_TARGET_M, "yaw_rmse_deg": YAW_TARGET_DEG},
         "meet_target": int(sum(r["meets_target"] for r in runs)),
         "ate_rmse_median_m": round(float(np.median(ate)), 4),
@@ -95,11 +102,9 @@ def main() -> None:
             "python": platform.python_version(),
         },
     }
-    out = (
-        RESULTS
-        if args.preset == "sample"
-        else RESULTS.with_name(f"slam2d_seeds_{args.preset}.json")
-    )
+    name = RESULTS.stem + ("" if args.preset == "sample" else f"_{args.preset}")
+    name += "".join(f"_{k}-{v}" for k, v in overrides.items())
+    out = RESULTS.with_name(f"{name}.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps({k: v for k, v in result.items() if k != "runs"}, indent=2))
