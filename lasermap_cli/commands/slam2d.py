@@ -301,49 +301,50 @@ def log_odometry(
     return profiler_odometry((times, T), T_base_profiler), f"/tf odom → {base_frame}"
 
 
+def _runs(status: list[Any], member: Any) -> list[list[Any]]:
+    """Maximal runs of consecutive scans for which ``member(scan)`` holds."""
+    runs: list[list[Any]] = []
+    previous = False
+    for s in status:
+        inside = bool(member(s))
+        if inside and previous:
+            runs[-1].append(s)
+        elif inside:
+            runs.append([s])
+        previous = inside
+    return runs
+
+
 def _weak_stretches(
     status: list[Any], min_returns: float, min_duration: float
 ) -> list[dict[str, Any]]:
     """Runs of consecutive scans, at least ``min_duration`` s long, whose registration held the
     least observed direction with fewer than ``min_returns`` (unregistered scans count as weak):
     start/end time, count and the smallest figure of the run."""
-    runs: list[dict[str, Any]] = []
-    current: list[Any] = []
-    for s in [*status, None]:
-        if s is not None and not (s.weakest_returns >= min_returns):  # NaN: not registered
-            current.append(s)
+    out: list[dict[str, Any]] = []
+    for run in _runs(status, lambda s: not (s.weakest_returns >= min_returns)):  # NaN: weak
+        if run[-1].time - run[0].time < min_duration:
             continue
-        if current and current[-1].time - current[0].time >= min_duration:
-            finite = [c.weakest_returns for c in current if math.isfinite(c.weakest_returns)]
-            runs.append(
-                {
-                    "start": round(current[0].time, 6),
-                    "end": round(current[-1].time, 6),
-                    "scans": len(current),
-                    "weakest_returns": round(min(finite), 1) if finite else None,
-                }
-            )
-        current = []
-    return runs
+        finite = [s.weakest_returns for s in run if math.isfinite(s.weakest_returns)]
+        out.append(
+            {
+                "start": round(run[0].time, 6),
+                "end": round(run[-1].time, 6),
+                "scans": len(run),
+                "weakest_returns": round(min(finite), 1) if finite else None,
+            }
+        )
+    return out
 
 
 def _failures(status: list[Any]) -> list[dict[str, Any]]:
     """Runs of consecutive unmatched scans: start/end time, count and the first reason."""
-    runs: list[dict[str, Any]] = []
-    previous_failed = False
-    for s in status:
-        if not s.matched:
-            if previous_failed:
-                runs[-1]["end"] = round(s.time, 6)
-                runs[-1]["scans"] += 1
-            else:
-                runs.append(
-                    {
-                        "start": round(s.time, 6),
-                        "end": round(s.time, 6),
-                        "scans": 1,
-                        "reason": s.reason,
-                    }
-                )
-        previous_failed = not s.matched
-    return runs
+    return [
+        {
+            "start": round(run[0].time, 6),
+            "end": round(run[-1].time, 6),
+            "scans": len(run),
+            "reason": run[0].reason,
+        }
+        for run in _runs(status, lambda s: not s.matched)
+    ]

@@ -50,6 +50,31 @@ def _errors(est: np.ndarray, gt: np.ndarray) -> dict[str, float]:
     }
 
 
+def simulate_profiler(
+    preset: str, seed: int, odometry_rate: float = 0.0
+) -> tuple[Any, np.ndarray, np.ndarray]:
+    """The survey (3D scanner reduced to a token: slam2d does not read it), T_base_profiler and
+    the true profiler (x, y, yaw) at each scan's mid time."""
+    from lasermap_cli.simulate import preset_config, simulate_survey
+
+    survey = simulate_survey(
+        preset_config(
+            preset,
+            seed=seed,
+            scanner_slice_rate=1.0,
+            scanner_beams=2,
+            occupancy_scan_step=1000,
+            odometry_rate=odometry_rate,
+        )
+    )
+    scans = survey.profiler_scans
+    T_bp = survey.gt_rig.sensor("profiler").T_base_sensor
+    tm = np.array([s.stamp + s.time_increment * (len(s.ranges) - 1) / 2 for s in scans])
+    T = survey.gt_trajectory.interpolate_matrices(tm, extrapolate=True) @ T_bp
+    gt = np.column_stack([T[:, 0, 3], T[:, 1, 3], np.arctan2(T[:, 1, 0], T[:, 0, 0])])
+    return survey, T_bp, gt
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", default="paper")
@@ -61,7 +86,6 @@ def main() -> None:
     results = RESULTS.with_name(f"{name}.json")
 
     from lasermap_cli.maps.occupancy import profiler_occupancy
-    from lasermap_cli.simulate import preset_config, simulate_survey
     from lasermap_cli.slam2d import (
         base_trajectory,
         profiler_odometry,
@@ -70,22 +94,9 @@ def main() -> None:
     )
 
     t0 = time.perf_counter()
-    survey = simulate_survey(
-        preset_config(
-            args.preset,
-            seed=args.seed,
-            scanner_slice_rate=1.0,
-            scanner_beams=2,
-            occupancy_scan_step=1000,
-            odometry_rate=args.odometry_rate,
-        )
-    )
+    survey, T_bp, gt = simulate_profiler(args.preset, args.seed, args.odometry_rate)
     sim_s = time.perf_counter() - t0
     scans = survey.profiler_scans
-    T_bp = survey.gt_rig.sensor("profiler").T_base_sensor
-    tm = np.array([s.stamp + s.time_increment * (len(s.ranges) - 1) / 2 for s in scans])
-    T = survey.gt_trajectory.interpolate_matrices(tm, extrapolate=True) @ T_bp
-    gt = np.column_stack([T[:, 0, 3], T[:, 1, 3], np.arctan2(T[:, 1, 0], T[:, 0, 0])])
 
     rss0 = _vm_hwm_mb()
     t0, c0 = time.perf_counter(), time.process_time()

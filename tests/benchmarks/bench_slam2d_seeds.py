@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 import yaml
-from bench_slam2d import _errors  # run as a script: this folder is on sys.path
+from bench_slam2d import _errors, simulate_profiler  # run as a script: this folder is on sys.path
 
 RESULTS = Path(__file__).resolve().parent / "results" / "slam2d_seeds.json"
 ATE_TARGET_M = 0.03
@@ -40,20 +40,11 @@ def _seeds(text: str) -> list[int]:
 
 
 def _one(preset: str, seed: int, overrides: dict[str, Any]) -> dict[str, Any]:
-    from lasermap_cli.simulate import preset_config, simulate_survey
     from lasermap_cli.slam2d import profiler_start_pose, run_slam2d
     from lasermap_cli.slam2d.slam import Slam2dParams
 
-    survey = simulate_survey(
-        preset_config(
-            preset, seed=seed, scanner_slice_rate=1.0, scanner_beams=2, occupancy_scan_step=1000
-        )
-    )
+    survey, T_bp, gt = simulate_profiler(preset, seed)
     scans = survey.profiler_scans
-    T_bp = survey.gt_rig.sensor("profiler").T_base_sensor
-    tm = np.array([s.stamp + s.time_increment * (len(s.ranges) - 1) / 2 for s in scans])
-    T = survey.gt_trajectory.interpolate_matrices(tm, extrapolate=True) @ T_bp
-    gt = np.column_stack([T[:, 0, 3], T[:, 1, 3], np.arctan2(T[:, 1, 0], T[:, 0, 0])])
     started = time.perf_counter()
     res = run_slam2d(scans, Slam2dParams(**overrides), initial_pose=profiler_start_pose(T_bp))
     wall = time.perf_counter() - started
@@ -79,7 +70,14 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
     seeds = _seeds(args.seeds)
+    from lasermap_cli.slam2d.slam import Slam2dParams
+
+    if any("=" not in item for item in args.set):
+        parser.error("--set takes KEY=VALUE")
     overrides = {k: yaml.safe_load(v) for k, v in (item.split("=", 1) for item in args.set)}
+    unknown = sorted(set(overrides) - set(Slam2dParams.__dataclass_fields__))
+    if unknown:
+        parser.error(f"unknown slam2d parameter(s): {', '.join(unknown)}")
     started = time.perf_counter()
     with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
         runs = list(pool.map(_one, [args.preset] * len(seeds), seeds, [overrides] * len(seeds)))

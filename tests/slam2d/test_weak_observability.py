@@ -39,3 +39,23 @@ def test_a_featureless_corridor_is_reported_and_a_room_is_not() -> None:
     assert _weak_stretches(in_room.status, 10.0, 1.0) == []
     # shorter than the reporting duration: not listed
     assert _weak_stretches(in_corridor.status[:20], 10.0, 1.0) == []
+
+
+def test_failed_runs_are_grouped_with_their_first_reason() -> None:
+    from lasermap_cli.commands.slam2d import _failures
+    from lasermap_cli.slam2d.slam import ScanStatus
+
+    def scan(t: float, matched: bool, reason: str = "") -> ScanStatus:
+        return ScanStatus(t, matched, reason, 1.0, 0.01, 0, 0)
+
+    status = [
+        scan(0.0, True),
+        scan(0.1, False, "no valid returns"),
+        scan(0.2, False, "empty model"),
+        scan(0.3, True),
+        scan(0.4, False, "match failed"),
+    ]
+    assert _failures(status) == [
+        {"start": 0.1, "end": 0.2, "scans": 2, "reason": "no valid returns"},
+        {"start": 0.4, "end": 0.4, "scans": 1, "reason": "match failed"},
+    ]
