@@ -3,7 +3,8 @@
 Start: the planar trajectory (gt x, y, yaw with a slam2d-like smooth error, z constant, roll =
 pitch = 0) and the true rig, as in tests/semirigid. Figures: wall time per outer iteration and in
 total, peak RSS, pairs/links, and accuracy against ground truth (surface RMS of static structure
-on a 1/20 sample, trajectory and rotation RMSE). Writes tests/benchmarks/results/refine.json.
+on a 1/20 sample, trajectory and rotation RMSE), in the gt frame after the SE(3) Umeyama alignment
+`lasermap evaluate` makes. Writes tests/benchmarks/results/refine.json.
 
     .venv/bin/python tests/benchmarks/bench_refine.py [--preset paper] [--seed 3]
 """

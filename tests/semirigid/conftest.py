@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pytest
@@ -10,6 +11,8 @@ from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
+from lasermap_cli.evaluate import alignment_matrix, trajectory_errors
+from lasermap_cli.geometry.trajectory import Trajectory
 from lasermap_cli.semirigid.poses import interpolate_points
 from lasermap_cli.simulate import SimulatedSurvey, preset_config, simulate_survey
 
@@ -29,8 +32,24 @@ class Problem:
     planar: F64  # (N, 4, 4) the start: gt x, y, yaw (+ slam2d-like noise), z const, roll=pitch=0
     scene: object
 
+    def errors(self, poses: F64) -> dict[str, Any]:
+        """`lasermap evaluate`'s trajectory errors of ``poses`` against gt at the node times."""
+
+        def trajectory(T: F64) -> Trajectory:
+            return Trajectory(self.node_times, Rotation.from_matrix(T[:, :3, :3]), T[:, :3, 3])
+
+        return trajectory_errors(trajectory(poses), trajectory(self.truth))
+
+    def in_world(self, poses: F64) -> F64:
+        """``poses`` moved from the map into the gt frame by the SE(3) Umeyama alignment, as
+        `lasermap evaluate` does: the map frame is the start's (its gauge, the first slice's
+        x, y and yaw, carries the planar start's error there), not the world's."""
+        return np.einsum("ij,njk->nik", alignment_matrix(self.errors(poses)), poses)
+
     def cloud(self, poses: F64, step: int = 5) -> F64:
-        R, t = poses[:, :3, :3], poses[:, :3, 3]
+        """Every ``step``-th point in the gt frame (``poses`` aligned by `in_world`)."""
+        aligned = self.in_world(poses)
+        R, t = aligned[:, :3, :3], aligned[:, :3, 3]
         return interpolate_points(
             self.node_times, R, t, self.times[::step], self.points_base[::step]
         )
@@ -46,14 +65,10 @@ class Problem:
         return float(np.sqrt(np.mean(d**2)))
 
     def ate(self, poses: F64) -> tuple[float, float]:
-        """Translation RMSE (m) and rotation RMSE (deg) against gt, no alignment (same frame)."""
-        e = np.linalg.norm(poses[:, :3, 3] - self.truth[:, :3, 3], axis=1)
-        rot = Rotation.from_matrix(self.truth[:, :3, :3]).inv() * Rotation.from_matrix(
-            poses[:, :3, :3]
-        )
-        return float(np.sqrt(np.mean(e**2))), float(
-            np.degrees(np.sqrt(np.mean(rot.magnitude() ** 2)))
-        )
+        """Translation RMSE (m) and rotation RMSE (deg) against gt after the alignment of
+        `in_world` (`lasermap evaluate`'s ``umeyama`` APE)."""
+        ape = self.errors(poses)["umeyama"]["ape"]
+        return float(ape["translation_m"]["rmse"]), float(ape["rotation_deg"]["rmse"])
 
 
 def make_problem(survey: SimulatedSurvey, *, seed: int = 1) -> Problem:

@@ -3,11 +3,12 @@
 Start: the planar trajectory (gt x, y, yaw with a slam2d-like smooth error of ≤ 1.5 cm / 0.2°,
 z constant, roll = pitch = 0) and the true rig; the cloud of that start shows the gait's bob,
 sway and nod as doubled walls and a wavy floor. Distances to the gt mesh count static structure
-only (points within 0.3 m of it; the people walking by are farther).
+only (points within 0.3 m of it; the people walking by are farther). Poses are compared in the
+gt frame after the SE(3) Umeyama alignment `lasermap evaluate` makes (`Problem.in_world`).
 
-The issue's targets (≤ 1 cm RMS to the surfaces, ATE ≤ 2 cm, rotation RMSE ≤ 0.3°, a 3× lower
-RMS) are asserted as written in ``test_issue_targets``; it is marked xfail with the figures
-measured on this survey until the refinement reaches them.
+The issue's targets are asserted as written: ≤ 1 cm RMS to the surfaces, ATE ≤ 2 cm and a 3×
+lower RMS in ``test_issue_targets``; rotation RMSE ≤ 0.3° in ``test_issue_rotation_target``,
+marked xfail with the figures measured on this survey until the refinement reaches it.
 """
 
 from __future__ import annotations
@@ -41,8 +42,8 @@ def test_refinement_makes_the_cloud_agree_with_the_scene(
         f"ATE {ate_before * 1000:.1f} → {ate_after * 1000:.1f} mm, "
         f"rotation {rot_before:.2f} → {rot_after:.2f}°"
     )
-    # what the refinement reaches today (sample survey, seed 3): surface RMS 46.4 → 10.3 mm,
-    # ATE 14.8 → 12.7 mm, rotation RMSE 1.48 → 0.87°
+    # what the refinement reaches today (sample survey, seed 3): surface RMS 46.2 → 9.4 mm,
+    # ATE 11.6 → 8.9 mm, rotation RMSE 1.48 → 0.87°
     assert after < before / 3.0
     assert after < 0.012
     assert ate_after < 0.02
@@ -73,22 +74,27 @@ def test_refinement_stops_when_the_residuals_stop_falling(
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="issue targets not all reached: measured (sample, seed 3) surface RMS 46.4 → 10.3 mm "
-    "(target ≤ 10 mm; gt poses give 4.8 mm, gt z/roll/pitch with the start's x/y/yaw 9.3 mm), "
-    "rotation RMSE 1.48 → 0.87° (target ≤ 0.3°: a vertical scan line cannot see a turn about "
-    "its own azimuth, so the tilt across it is unobserved while the head looks that way); "
-    "the 3× reduction (4.5×) and ATE ≤ 2 cm (12.7 mm) pass",
-    strict=False,
-)
 def test_issue_targets(sample_problem: Problem, refined: RefineResult) -> None:
     p = sample_problem
     before = p.surface_rms(p.planar)
     after = p.surface_rms(refined.poses)
-    ate, rot = p.ate(refined.poses)
+    ate, _ = p.ate(refined.poses)
     assert after <= 0.01
     assert after <= before / 3.0
     assert ate <= 0.02
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    reason="rotation RMSE 1.48 → 0.87° (target ≤ 0.3°), the error in roll and pitch at the "
+    "gait's frequencies: a vertical scan line cannot see a turn about its own azimuth, and "
+    "the cloud fixes the tilt to no better than ≈0.45° per slice (measured: started from the "
+    "gt poses, the refinement ends at 0.25° with the default tilt smoothing, 0.45° with it 3× "
+    "looser; from the planar start, looser or tighter smoothing is worse)",
+    strict=False,
+)
+def test_issue_rotation_target(sample_problem: Problem, refined: RefineResult) -> None:
+    _, rot = sample_problem.ate(refined.poses)
     assert rot <= 0.3
 
 
