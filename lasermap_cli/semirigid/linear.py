@@ -4,8 +4,10 @@ Each term is quadratic in twists ``ξ`` (6 per node). A *link* between nodes ``a
 residuals depend on ``ξ_a − ξ_b`` with information ``M`` and gradient ``g`` adds ``M`` to the
 diagonal blocks, ``−M`` to the two off-diagonal ones and ``∓g`` to the right-hand side (the LUM
 system of Borrmann et al. 2008, eq. (7)–(9); the semi-rigid system of Elseberg et al. 2013 has the
-same shape with one node per slice). With the gauge fixed the matrix is symmetric positive
-definite: block-tridiagonal (the slice chain) plus the links between slices far apart in time.
+same shape with one node per slice). A point between two slices moves with a blend of their
+twists (`Blend`), so its terms reach up to four nodes (`NormalEquations.add_blended_terms`). With
+the gauge fixed the matrix is symmetric positive definite: block-tridiagonal (the slice chain)
+plus the links between slices far apart in time.
 
 Solver: conjugate gradients preconditioned by the *banded Cholesky* factor
 (`scipy.linalg.cholesky_banded`, bandwidth 11) of the block-tridiagonal part. scipy has no sparse
@@ -27,7 +29,7 @@ from numpy.typing import NDArray
 from scipy.linalg import cho_solve_banded, cholesky_banded
 from scipy.sparse.linalg import LinearOperator, cg, splu
 
-__all__ = ["LinkTerms", "NormalEquations", "link_terms", "point_jacobians"]
+__all__ = ["Blend", "LinkTerms", "NormalEquations", "link_terms", "point_jacobians"]
 
 logger = logging.getLogger(__name__)
 
@@ -88,12 +90,36 @@ def _accumulate(target: F64, index: I64, values: F64) -> None:
         flat_t[:, k] += np.bincount(index, weights=flat_v[:, k], minlength=n)
 
 
+# for each entry of a 6 × 6 block, its index among the upper-triangle entries
+_FROM_UPPER = np.zeros((6, 6), np.intp)
+_FROM_UPPER[_IU] = np.arange(len(_IU[0]))
+_FROM_UPPER[_IU[1], _IU[0]] = np.arange(len(_IU[0]))
+
+
+def _symmetric(upper: F64) -> F64:
+    """(L, 6, 6) symmetric blocks from their (L, 21) upper-triangle entries."""
+    return np.take(upper, _FROM_UPPER.ravel(), axis=1).reshape(-1, 6, 6)
+
+
+@dataclass(frozen=True)
+class Blend:
+    """One side of a point term, per point: the twist ``(1 − α) ξ_lo + α ξ_lo+1`` of the two
+    nodes around the point's time, or ``ξ_lo`` alone (``alpha`` None)."""
+
+    lo: I64
+    alpha: F64 | None = None
+
+
 @dataclass
 class NormalEquations:
-    """``H ξ = b`` over ``n`` nodes, built from diagonal blocks and node-pair links."""
+    """``H ξ = b`` over ``n`` nodes: diagonal blocks, blocks between consecutive nodes (the
+    slice chain: ``next[i]`` is block (i, i+1)) and the other off-diagonal blocks (links
+    between nodes far apart in time, one block per node pair and call)."""
 
     n: int
+    chain: int | None = None  # nodes 0…chain−1 form the slice chain (default: all)
     diag: F64 = field(init=False)
+    next: F64 = field(init=False)
     rhs: F64 = field(init=False)
     _lo: list[I64] = field(default_factory=list, init=False)
     _hi: list[I64] = field(default_factory=list, init=False)
@@ -101,7 +127,16 @@ class NormalEquations:
 
     def __post_init__(self) -> None:
         self.diag = np.zeros((self.n, 6, 6))
+        self.next = np.zeros((max(self.n - 1, 0), 6, 6))
         self.rhs = np.zeros((self.n, 6))
+
+    def _add_off(self, lo: I64, hi: I64, blocks: F64) -> None:
+        """Off-diagonal blocks (lo, hi), lo < hi (their transposes at (hi, lo))."""
+        near = hi == lo + 1
+        _accumulate(self.next, lo[near], blocks[near])
+        self._lo.append(lo[~near])
+        self._hi.append(hi[~near])
+        self._off.append(blocks[~near])
 
     def add_links(self, lo: I64, hi: I64, info: F64, grad: F64) -> None:
         """Terms ``(r + J(ξ_lo − ξ_hi))`` with ``Σ wJᵀJ = info`` and ``Σ wJᵀr = grad``."""
@@ -109,9 +144,89 @@ class NormalEquations:
         _accumulate(self.diag, hi, info)
         _accumulate(self.rhs, lo, -grad)
         _accumulate(self.rhs, hi, grad)
-        self._lo.append(lo)
-        self._hi.append(hi)
-        self._off.append(-info)
+        self._add_off(lo, hi, -info)
+
+    def add_blended_terms(self, a: Blend, b: Blend, J: F64, r0: F64, w: F64) -> None:
+        """Point terms ``w (r0 + J(ξ_a − ξ_b))²`` where a side's twist may blend two nodes
+        (`Blend`: a point between two slices, by its own time).
+
+        Every pair of the (up to four) slots adds ``c_u c_v w JᵀJ`` to its block and every slot
+        ``−c_u w Jᵀr0`` to its node's right-hand side. The coefficients are linear in the blend
+        factors α, β, so the terms are summed per node pair (``a.lo``, ``b.lo``) as moments
+        ``Σ w JᵀJ · {1, α, β, α², αβ, β²}`` (sparse group sums), and the blocks made from them."""
+        P = len(r0)
+        if P == 0:
+            return
+        uniq, inv = np.unique(a.lo * self.n + b.lo, return_inverse=True)
+        groups = sp.csr_matrix((np.ones(P), (inv, np.arange(P))), shape=(len(uniq), P))
+        values = {"M": w[:, None] * J[:, _IU[0]] * J[:, _IU[1]], "g": (w * r0)[:, None] * J}
+        factor = {"a": a.alpha, "b": b.alpha}
+        sums: dict[tuple[str, str], F64] = {}
+
+        def moment(name: str, monomial: str) -> F64:
+            """Group sums of ``values[name]`` times the blend factors named in ``monomial``."""
+            if (name, monomial) not in sums:
+                x = values[name]
+                for side in monomial:
+                    f = factor[side]
+                    assert f is not None
+                    x = f[:, None] * x
+                sums[name, monomial] = np.asarray(groups @ x)
+            return sums[name, monomial]
+
+        # slots: (node per group, side, p, q), coefficient p + q·(the side's blend factor)
+        L = len(uniq)
+        slots: list[tuple[I64, str, float, float]] = []
+        for nodes, side, sign, blend in (
+            (uniq // self.n, "a", 1.0, a.alpha),
+            (uniq % self.n, "b", -1.0, b.alpha),
+        ):
+            if blend is None:
+                slots.append((nodes, side, sign, 0.0))
+            else:
+                slots += [(nodes, side, sign, -sign), (nodes + 1, side, 0.0, sign)]
+
+        def combination(name: str, terms: list[tuple[float, str]]) -> F64:
+            """``Σ c · moment(name, monomial)`` over the (coefficient, monomial) terms."""
+            out = np.zeros((L, values[name].shape[1]))
+            for c, monomial in terms:
+                if c:
+                    out += c * moment(name, monomial)
+            return out
+
+        for node, side, p, q in slots:
+            _accumulate(self.rhs, node, -combination("g", [(p, ""), (q, side)]))
+        # blocks: on the diagonal, between consecutive nodes, or far apart (merged per pair)
+        far_keys: list[I64] = []
+        far_blocks: list[F64] = []
+        diag = np.zeros((self.n, len(_IU[0])))  # upper-triangle entries, symmetrised at the end
+        chain = np.zeros((len(self.next), len(_IU[0])))
+        for u, (nu, su, pu, qu) in enumerate(slots):
+            for v in range(u, len(slots)):
+                nv, sv, pv, qv = slots[v]
+                both = "".join(sorted(su + sv))
+                terms = [(pu * pv, ""), (pu * qv, sv), (qu * pv, su), (qu * qv, both)]
+                upper = combination("M", terms)  # (groups, 21)
+                if u == v:
+                    _accumulate(diag, nu, upper)
+                    continue
+                lo, hi = np.minimum(nu, nv), np.maximum(nu, nv)
+                same, near = lo == hi, hi == lo + 1
+                _accumulate(diag, lo[same], 2.0 * upper[same])  # blocks (a, b) and (b, a)
+                _accumulate(chain, lo[near], upper[near])
+                far = ~(same | near)
+                far_keys.append(lo[far] * self.n + hi[far])
+                far_blocks.append(upper[far])
+        self.diag += _symmetric(diag)
+        self.next += _symmetric(chain)
+        keys = np.concatenate(far_keys)
+        uniq, rows = np.unique(keys, return_inverse=True)
+        gather = sp.csr_matrix(
+            (np.ones(len(keys)), (rows, np.arange(len(keys)))), shape=(len(uniq), len(keys))
+        )
+        self._lo.append(uniq // self.n)
+        self._hi.append(uniq % self.n)
+        self._off.append(_symmetric(np.asarray(gather @ np.concatenate(far_blocks))))
 
     def add_unary(self, node: I64, info: F64, grad: F64) -> None:
         """Terms ``(r + J ξ_node)`` (a fixed partner, e.g. the ground plane or a prior)."""
@@ -123,34 +238,36 @@ class NormalEquations:
         lo = np.concatenate([*self._lo, np.zeros(0, np.int64)])
         hi = np.concatenate([*self._hi, np.zeros(0, np.int64)])
         off = np.concatenate([*self._off, np.zeros((0, 6, 6))])
-        rows = np.concatenate([np.arange(self.n), lo, hi])
-        cols = np.concatenate([np.arange(self.n), hi, lo])
-        blocks = np.concatenate([self.diag, off, np.swapaxes(off, 1, 2)])
-        order = np.lexsort((cols, rows))
-        rows, cols, blocks = rows[order], cols[order], blocks[order]
-        # merge duplicate (row, col) blocks
+        chain = np.arange(len(self.next))
+        rows = np.concatenate([np.arange(self.n), chain, chain + 1, lo, hi])
+        cols = np.concatenate([np.arange(self.n), chain + 1, chain, hi, lo])
         key = rows * self.n + cols
-        uniq, start = np.unique(key, return_index=True)
-        if len(uniq) != len(key):
-            blocks = np.add.reduceat(blocks, start, axis=0)
-            rows, cols = uniq // self.n, uniq % self.n
+        order = np.argsort(key, kind="stable")
+        blocks = np.concatenate(
+            [self.diag, self.next, np.swapaxes(self.next, 1, 2), off, np.swapaxes(off, 1, 2)]
+        )[order]
+        key = key[order]
+        # merge duplicate (row, col) blocks (far links of the same pair from separate calls)
+        first = np.concatenate([[True], key[1:] != key[:-1]])
+        if not first.all():
+            blocks = np.add.reduceat(blocks, np.flatnonzero(first), axis=0)
+            key = key[first]
+        rows, cols = key // self.n, key % self.n
         indptr = np.searchsorted(rows, np.arange(self.n + 1))
         return sp.bsr_matrix((blocks, cols, indptr), shape=(6 * self.n, 6 * self.n))
 
     def _band(self) -> F64:
         """Upper banded storage (12, 6n) of the block-tridiagonal part: the diagonal blocks and
-        every block between consecutive nodes. Dropping the other off-diagonal blocks of a link
-        ``[[M, −M], [−M, M]]`` leaves ``diag(M, M)``, so the band is positive definite too."""
+        every block between consecutive chain nodes. Dropping the other off-diagonal blocks of a
+        link ``[[M, −M], [−M, M]]`` leaves ``diag(M, M)``, and of a blended term between slices far
+        apart its two sides' principal blocks, so the band is positive definite too."""
         u = 11
         ab = np.zeros((u + 1, 6 * self.n))
         for i, j in zip(*_IU, strict=True):
             ab[u + i - j, 6 * np.arange(self.n) + j] = self.diag[:, i, j]
-        lo = np.concatenate([*self._lo, np.zeros(0, np.int64)])
-        hi = np.concatenate([*self._hi, np.zeros(0, np.int64)])
-        off = np.concatenate([*self._off, np.zeros((0, 6, 6))])
-        near = hi == lo + 1
-        blocks = np.zeros((max(self.n - 1, 0), 6, 6))
-        _accumulate(blocks, lo[near], off[near])
+        blocks = self.next.copy()
+        if self.chain is not None:  # nodes after the chain (e.g. the floor) stay off the band
+            blocks[max(self.chain - 1, 0) :] = 0.0
         for row in range(6):
             for col in range(6):
                 ab[u - (6 + col - row), 6 * np.arange(1, self.n) + col] = blocks[:, row, col]

@@ -19,6 +19,7 @@ __all__ = [
     "apply_twists",
     "correction_steps",
     "interpolate_points",
+    "node_interval",
     "rotate_by_rotvec",
 ]
 
@@ -40,7 +41,9 @@ def rotate_by_rotvec(rotvec: F64, vectors: F64) -> F64:
     return out
 
 
-def _interval(node_times: F64, times: F64) -> tuple[NDArray[np.intp], F64]:
+def node_interval(node_times: F64, times: F64) -> tuple[NDArray[np.intp], F64]:
+    """For each time the node interval ``[i, i+1]`` around it and the fraction ``α`` into it
+    (clamped to the first and last interval; ``i = 0, α = 0`` with a single node)."""
     n = len(node_times)
     if n == 1:
         return np.zeros(len(times), np.intp), np.zeros(len(times))
@@ -61,7 +64,7 @@ def interpolate_points(
         steps = np.zeros((1, 3))
     for lo in range(0, len(times), chunk):
         hi = min(lo + chunk, len(times))
-        i, alpha = _interval(node_times, times[lo:hi])
+        i, alpha = node_interval(node_times, times[lo:hi])
         if len(R) > 1:
             local = rotate_by_rotvec(steps[i] * alpha[:, None], points_base[lo:hi])
             origin = t[i] + alpha[:, None] * (t[np.minimum(i + 1, len(t) - 1)] - t[i])

@@ -18,7 +18,10 @@ scanning platforms", Remote Sensing 5(11), 2013. Two steps:
 
 The unknowns are corrections ``C_i`` (rigid motions of the map) per slice: the refined pose is
 ``T_i = C_i · T0_i``. A point keeps the input trajectory interpolated at its own time (the motion
-inside a slice) and moves with its slice's correction, so its Jacobian is exact. The gauge is the
+inside a slice) and moves with the blend ``(1 − α) C_i + α C_i+1`` of the corrections of the two
+slices around that time — as the exported cloud interpolates the refined poses, and so that the
+gait's turn within a slice (up to ¼° at the step frequency) is not forced into one rigid
+correction; the blend is linear in the twists, so its Jacobian is exact. The gauge is the
 first slice's x, y and yaw (the floor fixes roll and pitch, the position prior the height); without
 a floor, the whole first pose.
 """
@@ -37,14 +40,19 @@ from numpy.typing import NDArray
 from lasermap_cli.errors import StageError
 from lasermap_cli.semirigid.consistent import lum_links
 from lasermap_cli.semirigid.ground import estimate_floor_height, floor_candidates
-from lasermap_cli.semirigid.linear import NormalEquations, link_terms, point_jacobians
+from lasermap_cli.semirigid.linear import Blend, NormalEquations, point_jacobians
 from lasermap_cli.semirigid.pairs import (
     closest_pairs,
     estimate_normals,
     neighbourhoods,
     time_blocks,
 )
-from lasermap_cli.semirigid.poses import apply_twists, correction_steps, interpolate_points
+from lasermap_cli.semirigid.poses import (
+    apply_twists,
+    correction_steps,
+    interpolate_points,
+    node_interval,
+)
 from lasermap_cli.semirigid.robust import RobustKernel, robust_scale, robust_weights
 from lasermap_cli.semirigid.sections import (
     nearest_section,
@@ -205,26 +213,27 @@ def _position_prior(eq: NormalEquations, R: F64, t: F64, t0: F64, sigma: float) 
 
 
 def _ground_terms(
-    eq: NormalEquations,
-    node: I64,
-    points: F64,
-    floor_z: float,
-    weights: F64,
+    eq: NormalEquations, slices: Blend, points: F64, floor_z: float, weights: F64
 ) -> None:
-    """Point-to-plane links ``w ((z − h) + J(ξ_node − ξ_floor))²``, ``J = [e_z, u × e_z]``, to
-    the floor plane: an extra node (the last) whose height is free and whose other components
-    are held, so the plane levels the cloud while its height follows the position prior."""
+    """Point-to-plane terms ``w ((z − h) + J(ξ_slices − ξ_floor))²``, ``J = [e_z, u × e_z]``,
+    to the floor plane: an extra node (the last) whose height is free and whose other
+    components are held, so the plane levels the cloud while its height follows the position
+    prior. ``slices``: the node (or the blend of two) each point moves with."""
     n = np.zeros_like(points)
     n[:, 2] = 1.0
     J = point_jacobians(n, points)
-    r0 = points[:, 2] - floor_z
-    floor = np.full(len(node), eq.n - 1, dtype=np.int64)
-    links = link_terms(node, floor, J, r0, weights)
-    eq.add_links(links.lo, links.hi, links.info, links.grad)
+    floor = Blend(np.full(len(points), eq.n - 1, dtype=np.int64))
+    eq.add_blended_terms(slices, floor, J, points[:, 2] - floor_z, weights)
     hold = np.zeros((1, 6, 6))
     for c in (0, 1, 3, 4, 5):
         hold[0, c, c] = _GAUGE_WEIGHT
     eq.add_unary(np.array([eq.n - 1]), hold, np.zeros((1, 6)))
+
+
+def _count_links(a: I64, b: I64, n: int) -> int:
+    """Distinct slice pairs among point pairs (slices ``a[k]``, ``b[k]``)."""
+    keep = a != b
+    return len(np.unique(np.minimum(a, b)[keep] * n + np.maximum(a, b)[keep]))
 
 
 def refine_trajectory(
@@ -318,6 +327,16 @@ def refine_trajectory(
         """Current map positions: each point moved by its own slice's correction."""
         return np.einsum("nij,nj->ni", R[nodes], q) + t[nodes]
 
+    # semi-rigid points move with the corrections of the two slices around their own time
+    lo_sr, alpha_sr = node_interval(node_times, tm_sr)
+    lo_sr = lo_sr.astype(np.int64)
+
+    def place_blended(q: F64) -> F64:
+        """Current map positions of semi-rigid points: the blend of the two corrections."""
+        a = np.einsum("nij,nj->ni", R[lo_sr], q) + t[lo_sr]
+        b = np.einsum("nij,nj->ni", R[lo_sr + 1], q) + t[lo_sr + 1]
+        return a + alpha_sr[:, None] * (b - a)
+
     floor_z: float | None = None
     if ground:
         if floor_height is not None:
@@ -390,7 +409,7 @@ def refine_trajectory(
                 counts = np.bincount(sec_of_point[g], minlength=len(reps))
                 ok = counts[sec_of_point[g]] >= min(section_min_pairs, 50)
                 n_ground = int(ok.sum())
-                _ground_terms(eq, sec_of_point[g][ok], world[g][ok], floor_z, gw[ok])
+                _ground_terms(eq, Blend(sec_of_point[g][ok]), world[g][ok], floor_z, gw[ok])
         _chain(
             eq,
             R[reps],
@@ -429,7 +448,7 @@ def refine_trajectory(
     # start: inside a time block the refinement moves points almost rigidly; their flatness
     # is re-evaluated, as the gait's deformation of a block is taken out)
     around = neighbourhoods(
-        place(q_sr, nd_sr),
+        place_blended(q_sr),
         time_blocks(tm_sr, min_separation),
         neighbours=normal_neighbours,
         workers=workers,
@@ -437,7 +456,7 @@ def refine_trajectory(
     previous_rms: float | None = None
     for it in range(semirigid_iterations):
         clock = time.perf_counter()
-        world = place(q_sr, nd_sr)
+        world = place_blended(q_sr)
         ia, ib, _ = closest_pairs(
             world,
             tm_sr,
@@ -447,7 +466,7 @@ def refine_trajectory(
         )
         g = np.zeros(0, np.int64)
         if floor_z is not None:
-            rig = place(rig_sr, nd_sr)
+            rig = place_blended(rig_sr)
             cand = floor_candidates(world, rig, radius=ground_radius, below=ground_below)
             cand &= np.abs(world[:, 2] - floor_z) < semirigid_match_distance
             g = np.flatnonzero(cand)
@@ -464,14 +483,16 @@ def refine_trajectory(
         scale = robust_scale(r0, floor=min_sigma)
         rw = robust_weights(r0, scale, robust_kernel, robust_c)
         J = point_jacobians(nb, 0.5 * (world[ia] + world[ib]))
-        links = link_terms(nd_sr[ia], nd_sr[ib], J, r0, rw / scale**2)
-        eq = NormalEquations(n_nodes + (1 if floor_z is not None else 0))
-        eq.add_links(links.lo, links.hi, links.info, links.grad)
+        eq = NormalEquations(n_nodes + (1 if floor_z is not None else 0), chain=n_nodes)
+        eq.add_blended_terms(
+            Blend(lo_sr[ia], alpha_sr[ia]), Blend(lo_sr[ib], alpha_sr[ib]), J, r0, rw / scale**2
+        )
+        n_links = _count_links(nd_sr[ia], nd_sr[ib], n_nodes)
         n_ground = len(g)
         if floor_z is not None and n_ground > 100:
             rz = world[g, 2] - floor_z
             gw = robust_weights(rz, scale, robust_kernel, robust_c) / scale**2
-            _ground_terms(eq, nd_sr[g], world[g], floor_z, gw)
+            _ground_terms(eq, Blend(lo_sr[g], alpha_sr[g]), world[g], floor_z, gw)
         _chain(eq, R, t, t0[:-1], dt_nodes, smooth)
         if prior_translation > 0:
             _position_prior(eq, R, t, t0, prior_translation)
@@ -484,7 +505,7 @@ def refine_trajectory(
         stats = IterationStats.measure(
             "semirigid",
             it,
-            links=len(links.lo),
+            links=n_links,
             pairs=len(ia),
             ground_pairs=n_ground,
             residuals=r0,

@@ -42,8 +42,8 @@ def test_refinement_makes_the_cloud_agree_with_the_scene(
         f"ATE {ate_before * 1000:.1f} → {ate_after * 1000:.1f} mm, "
         f"rotation {rot_before:.2f} → {rot_after:.2f}°"
     )
-    # what the refinement reaches today (sample survey, seed 3): surface RMS 46.2 → 9.4 mm,
-    # ATE 11.6 → 8.9 mm, rotation RMSE 1.48 → 0.87°
+    # what the refinement reaches today (sample survey, seed 3): surface RMS 46.2 → 9.1 mm,
+    # ATE 11.6 → 8.7 mm, rotation RMSE 1.48 → 0.82°
     assert after < before / 3.0
     assert after < 0.012
     assert ate_after < 0.02
@@ -86,16 +86,30 @@ def test_issue_targets(sample_problem: Problem, refined: RefineResult) -> None:
 
 @pytest.mark.slow
 @pytest.mark.xfail(
-    reason="rotation RMSE 1.48 → 0.87° (target ≤ 0.3°), the error in roll and pitch at the "
+    reason="rotation RMSE 1.48 → 0.82° (target ≤ 0.3°), the error in roll and pitch at the "
     "gait's frequencies: a vertical scan line cannot see a turn about its own azimuth, and "
-    "the cloud fixes the tilt to no better than ≈0.45° per slice (measured: started from the "
-    "gt poses, the refinement ends at 0.25° with the default tilt smoothing, 0.45° with it 3× "
+    "the cloud fixes the tilt to no better than ≈0.4° per slice (measured: started from the "
+    "gt poses, the refinement ends at 0.25° with the default tilt smoothing, 0.43° with it 3× "
     "looser; from the planar start, looser or tighter smoothing is worse)",
     strict=False,
 )
 def test_issue_rotation_target(sample_problem: Problem, refined: RefineResult) -> None:
     _, rot = sample_problem.ate(refined.poses)
     assert rot <= 0.3
+
+
+@pytest.mark.slow
+def test_sections_first_then_the_semirigid_solve(sample_problem: Problem) -> None:
+    """With LUM over the sections before the semi-rigid solve (and the floor linked to the
+    sections): both stages run and the cloud ends as close to the surfaces."""
+    p = sample_problem
+    result = refine_trajectory(
+        p.points_base, p.times, p.node, p.node_times, p.planar, section_iterations=2
+    )
+    stages = [it.stage for it in result.iterations]
+    assert stages[:2] == ["sections", "sections"] and stages[-1] == "semirigid"
+    assert result.iterations[0].ground_pairs > 0
+    assert p.surface_rms(result.poses) <= 0.01
 
 
 @pytest.mark.slow

@@ -12,9 +12,14 @@ from lasermap_cli.config.refine import RefineConfig
 from lasermap_cli.errors import StageError
 from lasermap_cli.semirigid import refine_trajectory
 from lasermap_cli.semirigid.consistent import lum_links
-from lasermap_cli.semirigid.linear import NormalEquations, link_terms, point_jacobians
+from lasermap_cli.semirigid.linear import Blend, NormalEquations, link_terms, point_jacobians
 from lasermap_cli.semirigid.pairs import closest_pairs, estimate_normals, neighbourhoods
-from lasermap_cli.semirigid.poses import apply_twists, correction_steps, interpolate_points
+from lasermap_cli.semirigid.poses import (
+    apply_twists,
+    correction_steps,
+    interpolate_points,
+    node_interval,
+)
 from lasermap_cli.semirigid.robust import robust_scale, robust_weights
 from lasermap_cli.semirigid.sections import (
     nearest_section,
@@ -80,6 +85,54 @@ def test_point_to_plane_link_either_order(swap: bool) -> None:
     eq.add_links(links.lo, links.hi, links.info, links.grad)
     _fix_first(eq)
     np.testing.assert_allclose(eq.solve()[1], -XI, atol=2e-3)
+
+
+@pytest.mark.parametrize("blend_b", [True, False])
+def test_blended_terms_match_the_dense_normal_equations(blend_b: bool) -> None:
+    """``add_blended_terms`` against ``Σ w (dr/dξ)ᵀ(dr/dξ)`` assembled densely, each side
+    blending two nodes (or the second side one node, as the floor plane)."""
+    rng = np.random.default_rng(5)
+    n, P = 9, 60
+    lo_a, lo_b = rng.integers(0, n - 1, P), rng.integers(0, n - 1, P)
+    lo_b[:4] = lo_a[:4] + 1  # a side's second node is the other side's first
+    alpha, beta = rng.uniform(0, 1, P), rng.uniform(0, 1, P)
+    J = rng.normal(size=(P, 6))
+    r0, w = rng.normal(size=P), rng.uniform(0.5, 2.0, P)
+    eq = NormalEquations(n)
+    eq.add_blended_terms(Blend(lo_a, alpha), Blend(lo_b, beta if blend_b else None), J, r0, w)
+    H = np.zeros((6 * n, 6 * n))
+    b = np.zeros(6 * n)
+    for k in range(P):
+        row = np.zeros(6 * n)  # d residual / d ξ
+        slots = [(lo_a[k], 1 - alpha[k]), (lo_a[k] + 1, alpha[k])]
+        slots += [(lo_b[k], beta[k] - 1), (lo_b[k] + 1, -beta[k])] if blend_b else [(lo_b[k], -1)]
+        for node, c in slots:
+            row[6 * node : 6 * node + 6] += c * J[k]
+        H += w[k] * np.outer(row, row)
+        b -= w[k] * r0[k] * row
+    np.testing.assert_allclose(eq.matrix().toarray(), H, atol=1e-10)
+    np.testing.assert_allclose(eq.rhs.reshape(-1), b, atol=1e-10)
+
+
+def test_unblended_terms_are_links() -> None:
+    p, q = _displaced()
+    normals = np.tile([0.0, 0.6, 0.8], (len(p), 1))
+    J = point_jacobians(normals, 0.5 * (p + q))
+    r0 = np.einsum("ij,ij->i", normals, p - q)
+    a, b = np.zeros(len(p), np.int64), np.ones(len(p), np.int64)
+    links = link_terms(a, b, J, r0, np.ones(len(p)))
+    eq_links, eq_points = NormalEquations(2), NormalEquations(2)
+    eq_links.add_links(links.lo, links.hi, links.info, links.grad)
+    eq_points.add_blended_terms(Blend(a), Blend(b), J, r0, np.ones(len(p)))
+    np.testing.assert_allclose(eq_points.matrix().toarray(), eq_links.matrix().toarray())
+    np.testing.assert_allclose(eq_points.rhs, eq_links.rhs)
+
+
+def test_node_interval_brackets_each_time() -> None:
+    nodes = np.array([0.0, 1.0, 3.0])
+    i, alpha = node_interval(nodes, np.array([-1.0, 0.0, 0.5, 1.0, 2.5, 3.0, 4.0]))
+    assert i.tolist() == [0, 0, 0, 1, 1, 1, 1]
+    np.testing.assert_allclose(alpha, [0.0, 0.0, 0.5, 0.0, 0.75, 1.0, 1.0])
 
 
 def test_pairs_only_between_points_far_apart_in_time() -> None:
