@@ -233,7 +233,8 @@ def _ground_terms(
 def _count_links(a: I64, b: I64, n: int) -> int:
     """Distinct slice pairs among point pairs (slices ``a[k]``, ``b[k]``)."""
     keep = a != b
-    return len(np.unique(np.minimum(a, b)[keep] * n + np.maximum(a, b)[keep]))
+    key = np.sort(np.minimum(a, b)[keep] * n + np.maximum(a, b)[keep])
+    return int(len(key) > 0) + int(np.count_nonzero(key[1:] != key[:-1]))
 
 
 def refine_trajectory(
@@ -471,7 +472,10 @@ def refine_trajectory(
             cand &= np.abs(world[:, 2] - floor_z) < semirigid_match_distance
             g = np.flatnonzero(cand)
         # normals and flatness of the points that need them: pair targets, floor candidates
-        need = np.union1d(ib, g)
+        wanted = np.zeros(len(world), bool)
+        wanted[ib] = True
+        wanted[g] = True
+        need = np.flatnonzero(wanted)
         normals = np.zeros_like(world)
         flat = np.zeros(len(world), bool)
         normals[need], planarity = estimate_normals(world, around[need])
