@@ -14,8 +14,9 @@ Solver: conjugate gradients preconditioned by the *banded Cholesky* factor
 Cholesky (scikit-sparse/CHOLMOD ships only a source package needing SuiteSparse headers), and
 SuperLU in symmetric mode (kept as ``method="lu"``) suffers fill-in from the many links: ≈10 s per
 solve at 15k unknowns, far too slow for the 116k of the paper-sized survey, while the
-preconditioned CG needs O(n) memory and about 150 products with the block-sparse (BSR) matrix,
-≈30 ms each there (a quarter faster than CSR).
+preconditioned CG needs O(n) memory and about 50 products with the block-sparse (BSR) matrix
+per solve, ≈50 ms each there (≈1.4 M blocks with the blended terms; BSR is a quarter faster than
+CSR).
 """
 
 from __future__ import annotations
