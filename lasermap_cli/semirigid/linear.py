@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from scipy.linalg import cho_solve_banded, cholesky_banded
 from scipy.sparse.linalg import LinearOperator, cg, splu
 
-__all__ = ["Blend", "LinkTerms", "NormalEquations", "link_terms", "point_jacobians"]
+__all__ = ["Blend", "LinkTerms", "NormalEquations", "point_jacobians"]
 
 logger = logging.getLogger(__name__)
 
@@ -55,29 +55,6 @@ class LinkTerms:
     info: F64
     grad: F64
     count: I64
-
-
-def link_terms(node_a: I64, node_b: I64, J: F64, r0: F64, w: F64) -> LinkTerms:
-    """Aggregate point terms ``w (r0 + J(ξ_a − ξ_b))²`` into one block per node pair."""
-    keep = node_a != node_b
-    a, b, J, r0, w = node_a[keep], node_b[keep], J[keep], r0[keep], w[keep]
-    sign = np.where(a < b, 1.0, -1.0)
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    n_nodes = int(max(hi.max(initial=0), 0)) + 1
-    key = lo * n_nodes + hi
-    uniq, inv = np.unique(key, return_inverse=True)
-    L = len(uniq)
-    Js = J * sign[:, None]
-    info = np.zeros((L, 6, 6))
-    for i, j in zip(*_IU, strict=True):
-        v = np.bincount(inv, weights=w * Js[:, i] * Js[:, j], minlength=L)
-        info[:, i, j] = v
-        info[:, j, i] = v
-    grad = np.stack(
-        [np.bincount(inv, weights=w * Js[:, i] * r0, minlength=L) for i in range(6)], axis=1
-    ).astype(np.float64)
-    count = np.bincount(inv, minlength=L).astype(np.int64)
-    return LinkTerms(uniq // n_nodes, uniq % n_nodes, info, grad, count)
 
 
 def _accumulate(target: F64, index: I64, values: F64) -> None:

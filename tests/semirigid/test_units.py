@@ -1,4 +1,4 @@
-"""The building blocks: LUM links, point-to-plane links, pairing, weights, subsampling, config."""
+"""The building blocks: LUM links, point-to-plane terms, pairing, weights, subsampling, config."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from lasermap_cli.config.refine import RefineConfig
 from lasermap_cli.errors import StageError
 from lasermap_cli.semirigid import refine_trajectory
 from lasermap_cli.semirigid.consistent import lum_links
-from lasermap_cli.semirigid.linear import Blend, NormalEquations, link_terms, point_jacobians
+from lasermap_cli.semirigid.linear import Blend, NormalEquations, point_jacobians
 from lasermap_cli.semirigid.pairs import closest_pairs, estimate_normals, neighbourhoods
 from lasermap_cli.semirigid.poses import (
     apply_twists,
@@ -75,14 +75,12 @@ def test_point_to_plane_link_either_order(swap: bool) -> None:
     normals /= np.linalg.norm(normals, axis=1)[:, None]
     J = point_jacobians(normals, 0.5 * (p + q))
     r0 = np.einsum("ij,ij->i", normals, p - q)
-    a, b = np.zeros(len(p), np.int64), np.ones(len(p), np.int64)
-    links = (
-        link_terms(b, a, J, -r0, np.ones(len(p)))
-        if swap
-        else link_terms(a, b, J, r0, np.ones(len(p)))
-    )
+    a, b = Blend(np.zeros(len(p), np.int64)), Blend(np.ones(len(p), np.int64))
     eq = NormalEquations(2)
-    eq.add_links(links.lo, links.hi, links.info, links.grad)
+    if swap:
+        eq.add_blended_terms(b, a, J, -r0, np.ones(len(p)))
+    else:
+        eq.add_blended_terms(a, b, J, r0, np.ones(len(p)))
     _fix_first(eq)
     np.testing.assert_allclose(eq.solve()[1], -XI, atol=2e-3)
 
@@ -120,9 +118,10 @@ def test_unblended_terms_are_links() -> None:
     J = point_jacobians(normals, 0.5 * (p + q))
     r0 = np.einsum("ij,ij->i", normals, p - q)
     a, b = np.zeros(len(p), np.int64), np.ones(len(p), np.int64)
-    links = link_terms(a, b, J, r0, np.ones(len(p)))
     eq_links, eq_points = NormalEquations(2), NormalEquations(2)
-    eq_links.add_links(links.lo, links.hi, links.info, links.grad)
+    eq_links.add_links(
+        np.zeros(1, np.int64), np.ones(1, np.int64), (J.T @ J)[None], (J.T @ r0)[None]
+    )
     eq_points.add_blended_terms(Blend(a), Blend(b), J, r0, np.ones(len(p)))
     np.testing.assert_allclose(eq_points.matrix().toarray(), eq_links.matrix().toarray())
     np.testing.assert_allclose(eq_points.rhs, eq_links.rhs)
