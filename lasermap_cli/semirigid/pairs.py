@@ -14,6 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from lasermap_cli.geometry.eigen3 import symmetric3_eigen
+
 __all__ = ["closest_pairs", "estimate_normals", "neighbourhoods", "time_blocks"]
 
 F64 = NDArray[np.float64]
@@ -92,14 +94,21 @@ def estimate_normals(points: F64, neighbourhood: I64) -> tuple[F64, F64]:
     """Unit normals and planarity ``(λ₂ − λ₃)/λ₁`` (eigenvalues λ₁ ≥ λ₂ ≥ λ₃ of the
     neighbourhood's covariance; 1 = a flat patch, 0 = a line or a blob — a line of points, such
     as one scan line, would give any normal about itself) from the points ``neighbourhood``
-    (n, k) indexes. In single precision (µm at 100 m from the centre: ample for a normal,
-    half the memory traffic)."""
-    local = (points - points.mean(axis=0)).astype(np.float32)
-    nb = local[neighbourhood]  # (n, k, 3)
-    nb -= nb.mean(axis=1, keepdims=True)
-    cov = np.empty((len(neighbourhood), 3, 3), np.float32)
-    for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)):
-        cov[:, i, j] = cov[:, j, i] = np.einsum("nk,nk->n", nb[..., i], nb[..., j])
-    values, vectors = np.linalg.eigh(cov)
+    (n, k) indexes. The covariances in single precision (µm at 100 m from the centre: ample
+    for a normal, half the memory traffic), their eigen-decomposition in closed form
+    (`symmetric3_eigen`)."""
+    local = np.ascontiguousarray((points - points.mean(axis=0)).T, dtype=np.float32)
+    nb = local[:, neighbourhood]  # (3, n, k): each coordinate contiguous
+    k = neighbourhood.shape[1]
+    nb -= (np.einsum("cnk->cn", nb) / k)[..., None]  # einsum: a fast sum over a short axis
+    x, y, z = nb
+    values, normals = symmetric3_eigen(
+        np.einsum("nk,nk->n", x, x),
+        np.einsum("nk,nk->n", y, y),
+        np.einsum("nk,nk->n", z, z),
+        np.einsum("nk,nk->n", x, y),
+        np.einsum("nk,nk->n", x, z),
+        np.einsum("nk,nk->n", y, z),
+    )
     planarity = (values[:, 1] - values[:, 0]) / np.maximum(values[:, 2], 1e-30)
-    return vectors[:, :, 0].astype(np.float64), planarity.astype(np.float64)
+    return normals, planarity
