@@ -1,4 +1,5 @@
-"""SE(3) helpers on float64 arrays and the time-indexed `Trajectory`."""
+"""SE(3) helpers on float64 arrays, the time-indexed `Trajectory`, and (`eigen3`) the closed-form
+eigen-decomposition of many symmetric 3 × 3 matrices."""
 
 from __future__ import annotations
 
