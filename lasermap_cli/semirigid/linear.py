@@ -58,14 +58,16 @@ class LinkTerms:
 
 
 def _accumulate(target: F64, index: I64, values: F64) -> None:
-    """``target[index] += values`` with repeated indices (bincount per entry; np.add.at is slow)."""
+    """``target[index] += values`` with repeated indices, as one sparse product (a scatter
+    matrix; np.add.at is slow, a bincount per entry reads the values strided)."""
     if len(index) == 0:
         return
-    n = len(target)
-    flat_t = target.reshape(n, -1)
-    flat_v = values.reshape(len(index), -1)
-    for k in range(flat_t.shape[1]):
-        flat_t[:, k] += np.bincount(index, weights=flat_v[:, k], minlength=n)
+    if not target.flags.c_contiguous:
+        raise ValueError("_accumulate needs a C-contiguous target (it adds through a view)")
+    m = len(index)
+    scatter = sp.csr_matrix((np.ones(m), (index, np.arange(m))), shape=(len(target), m))
+    flat = target.reshape(len(target), -1)
+    flat += scatter @ values.reshape(m, -1)
 
 
 # for each entry of a 6 × 6 block, its index among the upper-triangle entries
@@ -128,63 +130,45 @@ class NormalEquations:
         """Point terms ``w (r0 + J(ξ_a − ξ_b))²`` where a side's twist may blend two nodes
         (`Blend`: a point between two slices, by its own time).
 
-        Every pair of the (up to four) slots adds ``c_u c_v w JᵀJ`` to its block and every slot
-        ``−c_u w Jᵀr0`` to its node's right-hand side. The coefficients are linear in the blend
-        factors α, β, so the terms are summed per node pair (``a.lo``, ``b.lo``) as moments
-        ``Σ w JᵀJ · {1, α, β, α², αβ, β²}`` (sparse group sums), and the blocks made from them."""
+        A point's (up to four) slots are its nodes with coefficients ``c``: ``(1 − α, α)`` on
+        side a, ``(−(1 − β), −β)`` on side b (one node, ``±1``, for an unblended side). Every pair of slots adds ``c_u c_v w JᵀJ`` to its
+        block and every slot ``−c_u w Jᵀr0`` to its node's right-hand side. The points of one
+        node pair (``a.lo``, ``b.lo``) share their slots' nodes, so each of these sums is one
+        sparse product over the groups, with the coefficients as the group matrix's entries."""
         P = len(r0)
         if P == 0:
             return
         uniq, inv = np.unique(a.lo * self.n + b.lo, return_inverse=True)
         groups = sp.csr_matrix((np.ones(P), (inv, np.arange(P))), shape=(len(uniq), P))
-        values = {"M": w[:, None] * J[:, _IU[0]] * J[:, _IU[1]], "g": (w * r0)[:, None] * J}
-        factor = {"a": a.alpha, "b": b.alpha}
-        sums: dict[tuple[str, str], F64] = {}
+        member = groups.indices  # the point of each entry
 
-        def moment(name: str, monomial: str) -> F64:
-            """Group sums of ``values[name]`` times the blend factors named in ``monomial``."""
-            if (name, monomial) not in sums:
-                x = values[name]
-                for side in monomial:
-                    f = factor[side]
-                    assert f is not None
-                    x = f[:, None] * x
-                sums[name, monomial] = np.asarray(groups @ x)
-            return sums[name, monomial]
+        def group_sums(coefficient: F64, values: F64) -> F64:
+            """``Σ coefficient · values`` over the points of each group: (groups, k)."""
+            weighted = sp.csr_matrix(
+                (coefficient[member], member, groups.indptr), shape=groups.shape
+            )
+            return np.asarray(weighted @ values)
 
-        # slots: (node per group, side, p, q), coefficient p + q·(the side's blend factor)
-        L = len(uniq)
-        slots: list[tuple[I64, str, float, float]] = []
-        for nodes, side, sign, blend in (
-            (uniq // self.n, "a", 1.0, a.alpha),
-            (uniq % self.n, "b", -1.0, b.alpha),
-        ):
-            if blend is None:
-                slots.append((nodes, side, sign, 0.0))
+        # slots: (node per group, coefficient per point)
+        slots: list[tuple[I64, F64]] = []
+        for nodes, sign, alpha in ((uniq // self.n, 1.0, a.alpha), (uniq % self.n, -1.0, b.alpha)):
+            if alpha is None:
+                slots.append((nodes, np.full(P, sign)))
             else:
-                slots += [(nodes, side, sign, -sign), (nodes + 1, side, 0.0, sign)]
-
-        def combination(name: str, terms: list[tuple[float, str]]) -> F64:
-            """``Σ c · moment(name, monomial)`` over the (coefficient, monomial) terms."""
-            out = np.zeros((L, values[name].shape[1]))
-            for c, monomial in terms:
-                if c:
-                    out += c * moment(name, monomial)
-            return out
-
-        for node, side, p, q in slots:
-            _accumulate(self.rhs, node, -combination("g", [(p, ""), (q, side)]))
+                slots += [(nodes, sign * (1.0 - alpha)), (nodes + 1, sign * alpha)]
+        g = (w * r0)[:, None] * J
+        for node, c in slots:
+            _accumulate(self.rhs, node, -group_sums(c, g))
         # blocks: on the diagonal, between consecutive nodes, or far apart (merged per pair)
+        M = w[:, None] * J[:, _IU[0]] * J[:, _IU[1]]
         far_keys: list[I64] = []
         far_blocks: list[F64] = []
         diag = np.zeros((self.n, len(_IU[0])))  # upper-triangle entries, symmetrised at the end
         chain = np.zeros((len(self.next), len(_IU[0])))
-        for u, (nu, su, pu, qu) in enumerate(slots):
+        for u, (nu, cu) in enumerate(slots):
             for v in range(u, len(slots)):
-                nv, sv, pv, qv = slots[v]
-                both = "".join(sorted(su + sv))
-                terms = [(pu * pv, ""), (pu * qv, sv), (qu * pv, su), (qu * qv, both)]
-                upper = combination("M", terms)  # (groups, 21)
+                nv, cv = slots[v]
+                upper = group_sums(cu * cv, M)  # (groups, 21)
                 if u == v:
                     _accumulate(diag, nu, upper)
                     continue
