@@ -131,10 +131,11 @@ class NormalEquations:
         (`Blend`: a point between two slices, by its own time).
 
         A point's (up to four) slots are its nodes with coefficients ``c``: ``(1 − α, α)`` on
-        side a, ``(−(1 − β), −β)`` on side b (one node, ``±1``, for an unblended side). Every pair of slots adds ``c_u c_v w JᵀJ`` to its
-        block and every slot ``−c_u w Jᵀr0`` to its node's right-hand side. The points of one
-        node pair (``a.lo``, ``b.lo``) share their slots' nodes, so each of these sums is one
-        sparse product over the groups, with the coefficients as the group matrix's entries."""
+        side a, ``(−(1 − β), −β)`` on side b (one node with ``±1`` for an unblended side). Every
+        pair of slots adds ``c_u c_v w JᵀJ`` to its block and every slot ``−c_u w Jᵀr0`` to its
+        node's right-hand side. The points of one node pair (``a.lo``, ``b.lo``) share their
+        slots' nodes, so each of these sums is one sparse product over the groups, with the
+        coefficients as the group matrix's entries."""
         P = len(r0)
         if P == 0:
             return
