@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +29,10 @@ from numpy.typing import NDArray
 __all__ = ["IcpResult", "ModelScan", "icp_point_to_line", "model_scan"]
 
 F64 = NDArray[np.float64]
+
+_FAR = 1e10  # coordinate of a missing model point: its squared distance is ≈ 1e20
+_FAR_D2 = 1e18
+_PAD = 2  # the widest association window, beams
 
 
 @dataclass(frozen=True)
@@ -46,27 +51,47 @@ class ModelScan:
     def count(self) -> int:
         return int(self.valid.sum())
 
+    @cached_property
+    def _padded(self) -> tuple[F64, F64, F64, F64]:
+        """x, y of the model points and of their normals, with ``_PAD`` slots of padding before
+        the first beam and ``2·_PAD + 1`` after the last. Beams without a point and normal (and
+        the padding) sit at ``_FAR``: a projective lookup needs no bounds check or mask."""
+        n = len(self.valid)
+        out = np.full((4, n + 3 * _PAD + 1), _FAR)
+        inner = slice(_PAD, _PAD + n)
+        out[0, inner] = np.where(self.valid, self.points[:, 0], _FAR)
+        out[1, inner] = np.where(self.valid, self.points[:, 1], _FAR)
+        out[2:, inner] = np.where(self.valid, self.normals.T, 0.0)
+        return out[0], out[1], out[2], out[3]
+
+    def _nearest(self, x: F64, y: F64, window: int) -> tuple[NDArray[np.intp], F64]:
+        """Padded index of the nearest model point among ±``window`` beams of the projective
+        one (a padding slot when none) and the squared distance to it."""
+        n = len(self.valid)
+        px, py, _, _ = self._padded
+        phi = np.arctan2(y - self.origin[1], x - self.origin[0]) - (self.yaw + self.angle_min)
+        centre = np.rint(np.mod(phi, 2 * math.pi) * (1.0 / self.angle_increment)).astype(np.intp)
+        # from beam n + window on, every candidate is padding
+        np.minimum(centre, n + window, out=centre)
+        b = centre[:, None] + np.arange(_PAD - window, _PAD + window + 1)[None, :]
+        dx = x[:, None] - px[b]
+        dy = y[:, None] - py[b]
+        d2 = dx * dx + dy * dy
+        k = np.argmin(d2, axis=1)
+        rows = np.arange(len(x))
+        return b[rows, k], d2[rows, k]
+
     def associate(self, points: F64, window: int = 1) -> tuple[NDArray[np.intp], F64]:
         """Nearest model beam (among ±``window`` beams of the projective one) for each point.
 
         Returns the beam index (−1 outside the model's overlap) and the Euclidean distance
         (inf outside the overlap).
         """
-        n = len(self.valid)
-        d = points - self.origin
-        phi = np.mod(np.arctan2(d[:, 1], d[:, 0]) - (self.yaw + self.angle_min), 2 * math.pi)
-        centre = np.rint(phi * (1.0 / self.angle_increment)).astype(np.intp)
-        b = centre[:, None] + np.arange(-window, window + 1)[None, :]
-        inb = (b >= 0) & (b < n)
-        b = np.where(inb, b, 0)
-        ok = inb & self.valid[b]
-        diff = points[:, None, :] - self.points[b]
-        d2 = np.where(ok, diff[..., 0] ** 2 + diff[..., 1] ** 2, np.inf)
-        k = np.argmin(d2, axis=1)
-        rows = np.arange(len(points))
-        best_d = np.sqrt(d2[rows, k])
-        best = np.where(np.isfinite(best_d), b[rows, k], -1)
-        return best, best_d
+        if not 0 <= window <= _PAD:
+            raise ValueError(f"window must be 0…{_PAD} beams")
+        slot, d2 = self._nearest(points[:, 0], points[:, 1], window)
+        found = d2 < _FAR_D2
+        return np.where(found, slot - _PAD, -1), np.where(found, np.sqrt(d2), np.inf)
 
     def distances(self, points: F64, window: int = 1) -> F64:
         """Euclidean distance to the nearest associated model point (inf outside the overlap)."""
@@ -176,11 +201,21 @@ class IcpResult:
     iterations: int
 
 
-def _transform(pose: F64, pts: F64) -> F64:
+def _transform(pose: F64, x: F64, y: F64) -> tuple[F64, F64]:
     c, s = math.cos(pose[2]), math.sin(pose[2])
-    return np.column_stack(
-        [c * pts[:, 0] - s * pts[:, 1] + pose[0], s * pts[:, 0] + c * pts[:, 1] + pose[1]]
-    )
+    return c * x - s * y + pose[0], s * x + c * y + pose[1]
+
+
+def _line_terms(
+    model: ModelScan, slot: NDArray[np.intp], x: F64, y: F64, pose: F64
+) -> tuple[F64, F64]:
+    """Point-to-line residuals of the points (x, y) against the padded model ``slot`` and their
+    Jacobian (N, 3) in (x, y, yaw about the sensor position)."""
+    px, py, pnx, pny = model._padded
+    nx, ny = pnx[slot], pny[slot]
+    e = nx * (x - px[slot]) + ny * (y - py[slot])
+    J = np.stack([nx, ny, ny * (x - pose[0]) - nx * (y - pose[1])], axis=1)
+    return e, J
 
 
 def icp_point_to_line(
@@ -218,24 +253,22 @@ def icp_point_to_line(
     H = np.zeros((3, 3))
     it = 0
     gate = max_distance
+    sx = np.ascontiguousarray(scene[:, 0], np.float64)
+    sy = np.ascontiguousarray(scene[:, 1], np.float64)
     for it in range(1, iterations + 1):  # noqa: B007 (the count is reported)
-        q = _transform(pose, scene)
-        beam, dist = model.associate(q)
-        ok = dist < gate
-        if ok.sum() < 3:
+        qx, qy = _transform(pose, sx, sy)
+        slot, d2 = model._nearest(qx, qy, 1)
+        ok = np.sqrt(d2) < gate
+        if np.count_nonzero(ok) < 3:
             break
-        m = model.points[beam[ok]]
-        nrm = model.normals[beam[ok]]
-        qo = q[ok]
-        e = np.einsum("ij,ij->i", nrm, qo - m)
-        arm = qo - pose[:2]
-        J = np.column_stack([nrm[:, 0], nrm[:, 1], nrm[:, 1] * arm[:, 0] - nrm[:, 0] * arm[:, 1]])
+        e, J = _line_terms(model, slot[ok], qx[ok], qy[ok], pose)
         ae = np.abs(e)
         w = np.where(ae <= huber, 1.0, huber / np.maximum(ae, 1e-12))
         dp = pose - pred
         dp[2] = math.remainder(dp[2], 2 * math.pi)
-        H = (J * w[:, None]).T @ J + P
-        g = (J * w[:, None]).T @ e + P @ dp
+        Jw = J * w[:, None]
+        H = Jw.T @ J + P
+        g = Jw.T @ e + P @ dp
         delta = -np.linalg.solve(H, g)
         # δ is a rotation about the current sensor position plus a translation: additive in
         # (x, y, yaw) because the Jacobian's rotation column uses the arm from the sensor
@@ -244,24 +277,21 @@ def icp_point_to_line(
         if np.all(np.abs(delta) < tolerance) and gate <= min_distance:
             break
     # quality at the solution
-    q = _transform(pose, scene)
-    beam, dist = model.associate(q)
-    overlap = int(np.isfinite(dist).sum())
+    qx, qy = _transform(pose, sx, sy)
+    slot, d2 = model._nearest(qx, qy, 1)
+    dist = np.sqrt(d2)
+    overlap = int(np.count_nonzero(d2 < _FAR_D2))
     # inliers: within the first gate of a model point and ``inlier_distance`` of its line (the
     # model may be sampled sparsely: its points can be far apart along a wall)
-    near = dist < max_distance
-    line = np.full(len(q), np.inf)
-    nb = beam[near]
-    line[near] = np.abs(np.einsum("ij,ij->i", model.normals[nb], q[near] - model.points[nb]))
-    inl = line < inlier_distance
-    n_in = int(inl.sum())
+    near = np.flatnonzero(dist < max_distance)
+    px, py, pnx, pny = model._padded
+    sn = slot[near]
+    line = np.abs(pnx[sn] * (qx[near] - px[sn]) + pny[sn] * (qy[near] - py[sn]))
+    inl = near[line < inlier_distance]
+    n_in = len(inl)
     degenerate = 0
     if n_in >= 3:
-        m = model.points[beam[inl]]
-        nrm = model.normals[beam[inl]]
-        e = np.einsum("ij,ij->i", nrm, q[inl] - m)
-        arm = q[inl] - pose[:2]
-        J = np.column_stack([nrm[:, 0], nrm[:, 1], nrm[:, 1] * arm[:, 0] - nrm[:, 0] * arm[:, 1]])
+        e, J = _line_terms(model, slot[inl], qx[inl], qy[inl], pose)
         H = J.T @ J
         rms = float(np.sqrt(np.mean(e * e)))
         # directions where the data carry less information than the prediction

@@ -76,17 +76,22 @@ def raycast(
     ts = np.arange(range_min, range_max, step)
     if len(ts) == 0:
         return out
-    pts = origin[None, None, :] + ts[None, :, None] * dirs[idx][:, None, :]
-    s, known = grid.sample(pts.reshape(-1, 2))
-    s = s.reshape(len(idx), len(ts))
-    known = known.reshape(len(idx), len(ts))
-    band = known & (np.abs(s) < grid.truncation * 0.999)
+    pts = (origin[None, None, :] + ts[None, :, None] * dirs[idx][:, None, :]).reshape(-1, 2)
+    # most samples lie in unknown space (the grid stores only the band around surfaces): one
+    # lookup rules them out, the bilinear sample runs on the rest
+    cand = np.flatnonzero(grid.maybe_known(pts))
+    s, known = grid.sample(pts[cand])
+    value = np.zeros(len(pts))
+    value[cand] = s
+    in_band = np.zeros(len(pts), bool)
+    in_band[cand] = known & (np.abs(s) < grid.truncation * 0.999)
+    band = in_band.reshape(len(idx), len(ts))
     has = band.any(axis=1)
     if not np.any(has):
         return out
-    first = np.argmax(band, axis=1)
     rows = np.flatnonzero(has)
-    start = ts[first[rows]] + s[rows, first[rows]]
+    first = np.argmax(band[rows], axis=1)
+    start = ts[first] + value[rows * len(ts) + first]
     r, ok = _refine(grid, origin, dirs[idx[rows]], start, range_min, range_max)
     out[idx[rows[ok]]] = r[ok]
     return out

@@ -126,6 +126,21 @@ class TsdGrid:
         ok = inside & np.isfinite(value)
         return np.where(ok, value, 0.0), ok
 
+    def maybe_known(self, xy: F64) -> NDArray[np.bool_]:
+        """False where `sample` is certainly not valid: the cell nearest to the point (one of
+        the 4 it interpolates) is unknown or outside. One lookup per point instead of four."""
+        rows, cols = self.shape
+        if rows < 2 or cols < 2:
+            return np.zeros(len(xy), bool)
+        inv = 1.0 / self.cell_size
+        i = np.floor(xy[:, 0] * inv).astype(np.intp) - self.gx0
+        j = np.floor(xy[:, 1] * inv).astype(np.intp) - self.gy0
+        inside = (i >= 0) & (j >= 0) & (i < cols) & (j < rows)
+        out: NDArray[np.bool_] = inside & (
+            self.weight.ravel()[np.where(inside, j * cols + i, 0)] > 0
+        )
+        return out
+
     def weight_at(self, xy: F64) -> F64:
         """Integration weight of the cell containing each of the (N, 2) points (0 outside)."""
         rows, cols = self.shape

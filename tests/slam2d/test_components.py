@@ -107,6 +107,46 @@ def test_ransac_brings_a_large_offset_into_the_icp_basin() -> None:
     assert np.hypot(*(res.pose[:2] - truth[:2])) < 0.01
 
 
+def test_association_is_the_nearest_of_the_neighbouring_model_beams() -> None:
+    """Against a direct reference: the projective beam ±window, beams without a model point
+    skipped, −1 and inf outside the field of view or where no neighbour has a point."""
+    truth = np.array([6.3, 1.6, 0.33])
+    model, pts = _model_and_scene(truth, np.array([6.0, 1.5, 0.3]))
+    c, s = math.cos(truth[2]), math.sin(truth[2])
+    in_map = pts @ np.array([[c, s], [-s, c]]) + truth[:2]
+    rng = np.random.default_rng(1)
+    queries = np.concatenate([in_map, rng.uniform([-5, -5], [20, 15], (2000, 2))])
+    n = len(model.valid)
+    for window in (0, 1, 2):
+        beam, dist = model.associate(queries, window)
+        d = queries - model.origin
+        phi = np.mod(np.arctan2(d[:, 1], d[:, 0]) - (model.yaw + model.angle_min), 2 * math.pi)
+        centre = np.rint(phi / model.angle_increment).astype(int)
+        for q, c, b, r in zip(queries, centre, beam, dist, strict=True):
+            near = [k for k in range(c - window, c + window + 1) if 0 <= k < n and model.valid[k]]
+            if not near:
+                assert b == -1 and r == math.inf
+                continue
+            ref = [float(np.hypot(*(q - model.points[k]))) for k in near]
+            assert b == near[int(np.argmin(ref))] and r == pytest.approx(min(ref), abs=1e-12)
+    with pytest.raises(ValueError, match="window"):
+        model.associate(queries, 3)
+
+
+def test_the_known_prefilter_never_drops_a_valid_sample() -> None:
+    grid = _grid_from(np.array([6.0, 1.5, 0.3]))
+    rng = np.random.default_rng(2)
+    x0, y0 = grid.origin
+    rows, cols = grid.shape
+    c = grid.cell_size
+    xy = rng.uniform([x0 - 1, y0 - 1], [x0 + cols * c + 1, y0 + rows * c + 1], (200_000, 2))
+    _, valid = grid.sample(xy)
+    maybe = grid.maybe_known(xy)
+    assert valid.sum() > 1000
+    assert np.all(maybe[valid])
+    assert maybe.mean() < 0.3  # it does rule out most of the unknown space
+
+
 def test_pose_graph_closes_a_square() -> None:
     rng = np.random.default_rng(3)
     truth = np.array(
