@@ -98,6 +98,44 @@ class ModelScan:
         return self.associate(points, window)[1]
 
 
+def _pca_normals(
+    pts: F64, have: NDArray[np.bool_], beams: NDArray[np.intp], origin: F64, max_gap: float
+) -> tuple[F64, NDArray[np.bool_]]:
+    """Normals (towards the sensor) of ``beams`` from the minor principal axis of their ±2
+    neighbouring points, and whether they describe a line (see `model_scan`)."""
+    n = len(have)
+    x0 = np.where(have, pts[:, 0], 0.0)
+    y0 = np.where(have, pts[:, 1], 0.0)
+    offsets = np.arange(-2, 3)[:, None]
+    nb = beams[None, :] + offsets  # (5, m) neighbouring beams
+    inside = (nb >= 0) & (nb < n)
+    nb = np.clip(nb, 0, n - 1)
+    px, py = x0[beams], y0[beams]
+    qx = x0[nb] - px
+    qy = y0[nb] - py
+    gap = max_gap * np.maximum(np.abs(offsets), 1)
+    ok = inside & have[nb] & have[beams] & (np.hypot(qx, qy) <= gap)
+    qx = np.where(ok, qx, 0.0)
+    qy = np.where(ok, qy, 0.0)
+    cnt = ok.sum(axis=0)
+    c = np.maximum(cnt, 1)
+    mx, my = qx.sum(axis=0) / c, qy.sum(axis=0) / c
+    cxx = (qx * qx).sum(axis=0) / c - mx**2
+    cyy = (qy * qy).sum(axis=0) / c - my**2
+    cxy = (qx * qy).sum(axis=0) / c - mx * my
+    # direction of the major axis: 0.5·atan2(2cxy, cxx − cyy); the normal is perpendicular
+    theta = 0.5 * np.arctan2(2 * cxy, cxx - cyy)
+    normals = np.column_stack([-np.sin(theta), np.cos(theta)])
+    flip = normals[:, 0] * (origin[0] - px) + normals[:, 1] * (origin[1] - py) < 0
+    normals[flip] *= -1
+    # a line needs ≥ 3 points and a clear direction (major ≫ minor eigenvalue)
+    tr = cxx + cyy
+    det = cxx * cyy - cxy * cxy
+    disc = np.sqrt(np.maximum(tr * tr / 4 - det, 0.0))
+    line = (cnt >= 3) & (tr / 2 - disc <= 0.1 * np.maximum(tr / 2 + disc, 1e-12))
+    return normals, line
+
+
 def model_scan(
     origin: F64,
     yaw: float,
@@ -124,52 +162,20 @@ def model_scan(
     a = yaw + angle_min + angle_increment * np.arange(n)
     pts = origin + ranges[:, None] * np.column_stack([np.cos(a), np.sin(a)])
     have = np.isfinite(ranges)
-    sx = np.zeros(n)
-    sy = np.zeros(n)
-    sxx = np.zeros(n)
-    syy = np.zeros(n)
-    sxy = np.zeros(n)
-    cnt = np.zeros(n)
-    p0 = np.where(have[:, None], pts, 0.0)
-    for k in range(-2, 3):
-        lo, hi = max(0, -k), min(n, n - k)
-        src = slice(lo + k, hi + k)
-        dst = slice(lo, hi)
-        q = p0[src] - p0[dst]
-        ok = have[src] & have[dst] & (np.hypot(q[:, 0], q[:, 1]) <= max_gap * max(abs(k), 1))
-        qx = np.where(ok, q[:, 0], 0.0)
-        qy = np.where(ok, q[:, 1], 0.0)
-        sx[dst] += qx
-        sy[dst] += qy
-        sxx[dst] += qx * qx
-        syy[dst] += qy * qy
-        sxy[dst] += qx * qy
-        cnt[dst] += ok
-    c = np.maximum(cnt, 1)
-    cxx = sxx / c - (sx / c) ** 2
-    cyy = syy / c - (sy / c) ** 2
-    cxy = sxy / c - (sx / c) * (sy / c)
-    # direction of the major axis: 0.5·atan2(2cxy, cxx − cyy); the normal is perpendicular
-    theta = 0.5 * np.arctan2(2 * cxy, cxx - cyy)
-    normals = np.column_stack([-np.sin(theta), np.cos(theta)])
-    to_sensor = origin - pts
-    flip = np.einsum("ij,ij->i", normals, np.where(have[:, None], to_sensor, 0.0)) < 0
-    normals[flip] *= -1
-    # a line needs ≥ 3 points and a clear direction (major ≫ minor eigenvalue)
-    tr = cxx + cyy
-    det = cxx * cyy - cxy * cxy
-    disc = np.sqrt(np.maximum(tr * tr / 4 - det, 0.0))
-    lam_min = tr / 2 - disc
-    lam_max = tr / 2 + disc
-    valid = have & (cnt >= 3) & (lam_min <= 0.1 * np.maximum(lam_max, 1e-12))
+    normals = np.zeros((n, 2))
+    valid = np.zeros(n, bool)
+    todo = have
     if gradient is not None and np.any(have):
         idx = np.flatnonzero(have)
         grad, ok = gradient(pts[idx])
         norm = np.hypot(grad[:, 0], grad[:, 1])
         ok &= norm > 0.3
-        idx, grad, norm = idx[ok], grad[ok], norm[ok]
-        normals[idx] = grad / norm[:, None]
-        valid[idx] = True
+        normals[idx[ok]] = grad[ok] / norm[ok, None]
+        valid[idx[ok]] = True
+        todo = have & ~valid
+    rest = np.flatnonzero(todo)
+    if len(rest):
+        normals[rest], valid[rest] = _pca_normals(pts, have, rest, origin, max_gap)
     # grazing rays: a range error there says almost nothing across the surface but its noisy
     # normal couples it into the along-surface direction (the axis of a corridor)
     ray = np.column_stack([np.cos(a), np.sin(a)])

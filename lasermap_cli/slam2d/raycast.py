@@ -29,8 +29,9 @@ def _refine(
         ok &= known
         t = t + np.where(known, s, 0.0)
     h = grid.cell_size
-    s0, k0 = grid.sample(origin + (t - h)[:, None] * dirs)
-    s1, k1 = grid.sample(origin + (t + h)[:, None] * dirs)
+    m = len(t)
+    s01, k01 = grid.sample(origin + np.concatenate([t - h, t + h])[:, None] * np.tile(dirs, (2, 1)))
+    s0, s1, k0, k1 = s01[:m], s01[m:], k01[:m], k01[m:]
     ok &= k0 & k1 & (s0 > 0) & (s1 <= 0)
     denom = np.where(ok, s0 - s1, 1.0)
     r = (t - h) + 2 * h * np.where(ok, s0, 0.0) / denom

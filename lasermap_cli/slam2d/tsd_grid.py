@@ -116,12 +116,16 @@ class TsdGrid:
         j = np.floor(v)
         fu = u - i
         fv = v - j
-        inside = (i >= 0) & (j >= 0) & (i < cols - 1) & (j < rows - 1)
-        idx = np.where(inside, j * cols + i, 0).astype(np.intp)
+        # as unsigned integers, negative (and NaN) cell indices are out of range too
+        ii = i.astype(np.intp)
+        jj = j.astype(np.intp)
+        inside = (ii.view(np.uintp) < cols - 1) & (jj.view(np.uintp) < rows - 1)
+        idx = np.where(inside, jj * cols + ii, 0)
         sdf = self.sdf.ravel()
         # unknown cells hold NaN: the interpolated value is finite only where all 4 are known
-        value = (sdf[idx] * (1 - fu) + sdf[idx + 1] * fu) * (1 - fv) + (
-            sdf[idx + cols] * (1 - fu) + sdf[idx + cols + 1] * fu
+        gu = 1 - fu
+        value = (sdf[idx] * gu + sdf[idx + 1] * fu) * (1 - fv) + (
+            sdf[idx + cols] * gu + sdf[idx + cols + 1] * fu
         ) * fv
         ok = inside & np.isfinite(value)
         return np.where(ok, value, 0.0), ok
