@@ -133,7 +133,9 @@ def match_submaps(
 ) -> LoopMatch:
     """Register ``new_points`` (new submap frame) onto ``old`` starting near ``guess`` (T_old_new).
 
-    The other headings in ``heading_offsets_deg`` are tried only while no start is accepted.
+    The other headings in ``heading_offsets_deg`` are tried only while no start is accepted
+    and the last one had at least ``min_inliers`` new points within ``overlap_distance`` of
+    the old submap (too little common structure: a turn of a few degrees will not find more).
     Votes: of the new points within ``overlap_distance`` of the old submap after alignment, the
     share within ``inlier_distance`` must reach ``min_inlier_ratio`` (and at least
     ``min_inliers`` points); the second-smallest eigenvalue of the point-to-line JᵀJ per inlier
@@ -185,7 +187,8 @@ def match_submaps(
         cand = LoopMatch(pose, ratio, n_in, rms, eig, ok, info)
         if best is None or (cand.accepted, cand.inliers) > (best.accepted, best.inliers):
             best = cand
-        if best.accepted:
+        # another heading is worth trying only where this start found enough common structure
+        if best.accepted or n_over < min_inliers:
             break
     assert best is not None
     return best

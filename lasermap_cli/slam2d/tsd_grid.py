@@ -183,6 +183,15 @@ class TsdGrid:
         return integrate_scan([self], origin, yaw, angle_min, angle_increment, ranges, valid)
 
 
+def _distinct(mark: NDArray[np.int32], flat: NDArray[np.intp]) -> NDArray[np.intp]:
+    """``flat`` cell indices without repeats, in their order, using ``mark`` (the grid's scratch
+    array, flattened) instead of a sort: every entry writes its position into its cell, and
+    the one entry per cell that reads its own position back is kept."""
+    order = np.arange(len(flat), dtype=np.int32)
+    mark[flat] = order
+    return flat[mark[flat] == order]
+
+
 def integrate_scan(
     grids: Sequence[TsdGrid],
     origin: F64,
@@ -236,17 +245,18 @@ def integrate_scan(
     )
     for g in grids:
         g.ensure(*box)
-    oy, ox = g0._offsets
-    gx = (np.floor(px / c).astype(np.int64)[:, None] + ox[None, :]).ravel()
-    gy = (np.floor(py / c).astype(np.int64)[:, None] + oy[None, :]).ravel()
-    # visit each cell once: mark it with its position in the list, keep the entries that won
+    # the cells within the disc around each point, each once: first the points' own cells,
+    # then their discs (as flat offsets: the box above keeps every disc inside the grid)
     cols0 = g0.shape[1]
-    flat0 = (gy - g0.gy0) * cols0 + (gx - g0.gx0)
     mark = g0.mark.ravel()
-    order = np.arange(len(flat0), dtype=np.int32)
-    mark[flat0] = order
-    first = mark[flat0] == order
-    gx, gy = gx[first], gy[first]
+    cell = (np.floor(py / c).astype(np.intp) - g0.gy0) * cols0 + (
+        np.floor(px / c).astype(np.intp) - g0.gx0
+    )
+    oy, ox = g0._offsets
+    flat0 = _distinct(mark, (_distinct(mark, cell)[:, None] + (oy * cols0 + ox)).ravel())
+    gy, gx = np.divmod(flat0, cols0)
+    gx += g0.gx0
+    gy += g0.gy0
     wx = (gx + 0.5) * c - origin[0]
     wy = (gy + 0.5) * c - origin[1]
     # polar angle measured from the first beam, in [0, 2π): fractional beam index
