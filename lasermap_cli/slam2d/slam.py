@@ -583,7 +583,8 @@ def _weakest(res: IcpResult | None) -> float:
     """Smallest eigenvalue of the translational block of ``res.information`` (NaN: none)."""
     if res is None or not np.all(np.isfinite(res.information)):
         return math.nan
-    return float(np.linalg.eigvalsh(res.information[:2, :2])[0])
+    (a, b), (_, c) = res.information[:2, :2].tolist()
+    return (a + c) / 2 - math.hypot((a - c) / 2, b)
 
 
 def _good(p: Slam2dParams, res: IcpResult) -> bool:
