@@ -207,6 +207,37 @@ class IcpResult:
     iterations: int
 
 
+def _solve3(H: F64, g: F64) -> F64:
+    """``H⁻¹ g`` for a symmetric positive-definite 3 × 3 ``H`` by its Cholesky factor, in
+    plain floats: at this size the LAPACK call's overhead is most of the cost."""
+    (a, b, c), (_, e, f), (_, _, i) = H.tolist()
+    x, y, z = g.tolist()
+    l11 = math.sqrt(a)
+    l21, l31 = b / l11, c / l11
+    l22 = math.sqrt(e - l21 * l21)
+    l32 = (f - l21 * l31) / l22
+    l33 = math.sqrt(i - l31 * l31 - l32 * l32)
+    # L u = g, then Lᵀ v = u
+    u1 = x / l11
+    u2 = (y - l21 * u1) / l22
+    u3 = (z - l31 * u1 - l32 * u2) / l33
+    v3 = u3 / l33
+    v2 = (u2 - l32 * v3) / l22
+    v1 = (u1 - l21 * v2 - l31 * v3) / l11
+    return np.array([v1, v2, v3])
+
+
+def _count_below(H: F64, level: float) -> int:
+    """How many eigenvalues of the symmetric 3 × 3 ``H`` are at most ``level``: the negative
+    pivots of ``H − level·I`` (Sylvester's law of inertia; `eigvalsh` when a pivot is zero)."""
+    (a, b, c), (_, e, f), (_, _, i) = (H - level * np.eye(3)).tolist()
+    m2 = a * e - b * b
+    m3 = a * (e * i - f * f) - b * (b * i - c * f) + c * (b * f - c * e)
+    if a == 0.0 or m2 == 0.0 or m3 == 0.0:
+        return int((np.linalg.eigvalsh(H) <= level).sum())
+    return (a < 0) + (m2 / a < 0) + (m3 / m2 < 0)
+
+
 def _transform(pose: F64, x: F64, y: F64) -> tuple[F64, F64]:
     c, s = math.cos(pose[2]), math.sin(pose[2])
     return c * x - s * y + pose[0], s * x + c * y + pose[1]
@@ -274,13 +305,13 @@ def icp_point_to_line(
         dp[2] = math.remainder(dp[2], 2 * math.pi)
         Jw = J * w[:, None]
         H = Jw.T @ J + P
-        g = Jw.T @ e + P @ dp
-        delta = -np.linalg.solve(H, g)
+        g = Jw.T @ e + P.diagonal() * dp
+        delta = -_solve3(H, g)
         # δ is a rotation about the current sensor position plus a translation: additive in
         # (x, y, yaw) because the Jacobian's rotation column uses the arm from the sensor
         pose = pose + delta
         gate = max(min_distance, gate * 0.5)
-        if np.all(np.abs(delta) < tolerance) and gate <= min_distance:
+        if gate <= min_distance and max(map(abs, delta.tolist())) < tolerance:
             break
     # quality at the solution
     qx, qy = _transform(pose, sx, sy)
@@ -301,7 +332,7 @@ def icp_point_to_line(
         H = J.T @ J
         rms = float(np.sqrt(np.mean(e * e)))
         # directions where the data carry less information than the prediction
-        degenerate = int((np.linalg.eigvalsh(H) <= P[0, 0]).sum())
+        degenerate = _count_below(H, float(P[0, 0]))
     else:
         rms = math.inf
     return IcpResult(

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from lasermap_cli.slam2d.dynamic import foreground_blobs
-from lasermap_cli.slam2d.icp import icp_point_to_line, model_scan
+from lasermap_cli.slam2d.icp import _count_below, _solve3, icp_point_to_line, model_scan
 from lasermap_cli.slam2d.posegraph import Edge, compose_pose, optimise_pose_graph, relative_pose
 from lasermap_cli.slam2d.ransac import ransac_2d
 from lasermap_cli.slam2d.raycast import raycast
@@ -145,6 +145,21 @@ def test_the_known_prefilter_never_drops_a_valid_sample() -> None:
     assert valid.sum() > 1000
     assert np.all(maybe[valid])
     assert maybe.mean() < 0.3  # it does rule out most of the unknown space
+
+
+def test_the_small_icp_solves_agree_with_lapack() -> None:
+    """The adjugate solve and the inertia count that replace `solve` / `eigvalsh` per ICP step."""
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        lam = rng.choice([0.05, 0.5, 0.99, 1.01, 3.0, 200.0, 1e4, 5e5], 3)
+        H = q @ np.diag(lam) @ q.T
+        H = 0.5 * (H + H.T)
+        g = rng.normal(size=3)
+        x = _solve3(H, g)
+        # backward stable, as LAPACK is: the residual is at the rounding level of H x
+        assert np.linalg.norm(H @ x - g) <= 1e-14 * np.linalg.norm(H, 2) * np.linalg.norm(x)
+        assert _count_below(H, 1.0) == int((np.linalg.eigvalsh(H) <= 1.0).sum())
 
 
 def test_pose_graph_closes_a_square() -> None:
