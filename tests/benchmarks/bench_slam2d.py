@@ -1,14 +1,16 @@
 """slam2d benchmark: the paper-sized survey's profiler (185 s, 25 scans/s, 541 beams).
 
 Simulates the survey (the 3D scanner reduced to a token, slam2d does not read it), then runs
-`run_slam2d` in this process and measures wall and CPU time, scans/s, the peak RSS growth of the
-SLAM (VmHWM before/after) and the accuracy against ground truth (translational ATE and yaw RMSE
-of the profiler, aligned by the first pose, before and after loop closure). Also times the
-occupancy map. Writes tests/benchmarks/results/slam2d.json (slam2d_seedN.json for another
+`run_slam2d` in this process ``--repeat`` times (the fastest run counts: this machine's speed
+drifts; every run must give the same poses) and measures wall and CPU time, scans/s, the peak
+RSS growth of the SLAM (VmHWM before/after) and the accuracy against ground truth
+(translational ATE and yaw RMSE of the profiler, aligned by the first pose, before and after
+loop closure). Also times the occupancy map. Writes tests/benchmarks/results/slam2d.json (slam2d_seedN.json for another
 seed; with ``--odometry-rate`` the log also has drifting wheel odometry, used as the prior:
 slam2d_odometry*.json).
 
-    .venv/bin/python tests/benchmarks/bench_slam2d.py [--preset paper] [--seed 0] [--odometry-rate 50]
+    .venv/bin/python tests/benchmarks/bench_slam2d.py [--preset paper] [--seed 0] \
+        [--odometry-rate 50] [--repeat 3]
 """
 
 from __future__ import annotations
@@ -80,6 +82,9 @@ def main() -> None:
     parser.add_argument("--preset", default="paper")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--odometry-rate", type=float, default=0.0)
+    parser.add_argument(
+        "--repeat", type=int, default=3, help="runs of the SLAM; the fastest is reported"
+    )
     args = parser.parse_args()
     name = "slam2d" + ("_odometry" if args.odometry_rate > 0 else "")
     name += f"_seed{args.seed}" if args.seed else ""
@@ -99,11 +104,19 @@ def main() -> None:
     scans = survey.profiler_scans
 
     rss0 = _vm_hwm_mb()
-    t0, c0 = time.perf_counter(), time.process_time()
-    odometry = profiler_odometry(survey.odometry, T_bp) if survey.odometry else None
-    res = run_slam2d(scans, initial_pose=profiler_start_pose(T_bp), odometry=odometry)
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    walls: list[float] = []
+    cpus: list[float] = []
+    poses: list[np.ndarray] = []
+    for _ in range(max(1, args.repeat)):
+        t0, c0 = time.perf_counter(), time.process_time()
+        odometry = profiler_odometry(survey.odometry, T_bp) if survey.odometry else None
+        res = run_slam2d(scans, initial_pose=profiler_start_pose(T_bp), odometry=odometry)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+        poses.append(res.poses)
     rss1 = _vm_hwm_mb()
+    wall, cpu = min(walls), min(cpus)
+    deterministic = all(np.array_equal(poses[0], p) for p in poses[1:])
     t0 = time.perf_counter()
     states, _ = profiler_occupancy(
         scans[::2], base_trajectory(res.times, res.poses, T_bp), T_bp, resolution=0.05
@@ -120,6 +133,8 @@ def main() -> None:
         "beams": len(scans[0].ranges),
         "points": int(sum(int(s.valid.sum()) for s in scans)),
         "wall_s": round(wall, 2),
+        "wall_s_runs": [round(w, 2) for w in walls],
+        "deterministic": deterministic,
         "cpu_s": round(cpu, 2),
         "scans_per_s": round(len(scans) / wall, 1),
         "scans_per_cpu_s": round(len(scans) / cpu, 1),
