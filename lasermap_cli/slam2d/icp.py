@@ -212,11 +212,19 @@ def _solve3(H: F64, g: F64) -> F64:
     plain floats: at this size the LAPACK call's overhead is most of the cost."""
     (a, b, c), (_, e, f), (_, _, i) = H.tolist()
     x, y, z = g.tolist()
+    if a <= 0.0:
+        return np.asarray(np.linalg.solve(H, g), np.float64)
     l11 = math.sqrt(a)
     l21, l31 = b / l11, c / l11
-    l22 = math.sqrt(e - l21 * l21)
+    p2 = e - l21 * l21
+    if p2 <= 0.0:
+        return np.asarray(np.linalg.solve(H, g), np.float64)
+    l22 = math.sqrt(p2)
     l32 = (f - l21 * l31) / l22
-    l33 = math.sqrt(i - l31 * l31 - l32 * l32)
+    p3 = i - l31 * l31 - l32 * l32
+    if p3 <= 0.0:  # not positive definite in floating point: LAPACK's pivoted LU
+        return np.asarray(np.linalg.solve(H, g), np.float64)
+    l33 = math.sqrt(p3)
     # L u = g, then Lᵀ v = u
     u1 = x / l11
     u2 = (y - l21 * u1) / l22

@@ -160,6 +160,12 @@ def test_the_small_icp_solves_agree_with_lapack() -> None:
         # backward stable, as LAPACK is: the residual is at the rounding level of H x
         assert np.linalg.norm(H @ x - g) <= 1e-14 * np.linalg.norm(H, 2) * np.linalg.norm(x)
         assert _count_below(H, 1.0) == int((np.linalg.eigvalsh(H) <= 1.0).sum())
+    # a matrix that is not positive definite in floating point falls back to LAPACK
+    indefinite = np.diag([1.0, -1.0, 2.0])
+    np.testing.assert_allclose(_solve3(indefinite, np.ones(3)), [1.0, -1.0, 0.5])
+    singular = np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    with pytest.raises(np.linalg.LinAlgError):
+        _solve3(singular, np.ones(3))
 
 
 def test_pose_graph_closes_a_square() -> None:
