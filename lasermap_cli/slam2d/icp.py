@@ -32,7 +32,8 @@ F64 = NDArray[np.float64]
 
 _FAR = 1e10  # coordinate of a missing model point: its squared distance is ≈ 1e20
 _FAR_D2 = 1e18
-_PAD = 2  # the widest association window, beams
+_WINDOW = 2  # the widest association window, beams
+_PAD = 2 * _WINDOW + 1  # padding slots before the first beam and after the last
 
 
 @dataclass(frozen=True)
@@ -54,10 +55,10 @@ class ModelScan:
     @cached_property
     def _padded(self) -> tuple[F64, F64, F64, F64]:
         """x, y of the model points and of their normals, with ``_PAD`` slots of padding before
-        the first beam and ``2·_PAD + 1`` after the last. Beams without a point and normal (and
-        the padding) sit at ``_FAR``: a projective lookup needs no bounds check or mask."""
+        the first beam and after the last. Beams without a point and normal (and the padding)
+        sit at ``_FAR``: a projective lookup needs no bounds check or mask."""
         n = len(self.valid)
-        out = np.full((4, n + 3 * _PAD + 1), _FAR)
+        out = np.full((4, n + 2 * _PAD), _FAR)
         inner = slice(_PAD, _PAD + n)
         out[0, inner] = np.where(self.valid, self.points[:, 0], _FAR)
         out[1, inner] = np.where(self.valid, self.points[:, 1], _FAR)
@@ -71,8 +72,9 @@ class ModelScan:
         px, py, _, _ = self._padded
         phi = np.arctan2(y - self.origin[1], x - self.origin[0]) - (self.yaw + self.angle_min)
         centre = np.rint(np.mod(phi, 2 * math.pi) * (1.0 / self.angle_increment)).astype(np.intp)
-        # from beam n + window on, every candidate is padding
-        np.minimum(centre, n + window, out=centre)
+        # beyond beam −window − 1 and n + window, every candidate is padding (a negative
+        # increment, which puts every point below beam 0, finds none)
+        np.clip(centre, -window - 1, n + window, out=centre)
         b = centre[:, None] + np.arange(_PAD - window, _PAD + window + 1)[None, :]
         dx = x[:, None] - px[b]
         dy = y[:, None] - py[b]
@@ -87,8 +89,8 @@ class ModelScan:
         Returns the beam index (−1 outside the model's overlap) and the Euclidean distance
         (inf outside the overlap).
         """
-        if not 0 <= window <= _PAD:
-            raise ValueError(f"window must be 0…{_PAD} beams")
+        if not 0 <= window <= _WINDOW:
+            raise ValueError(f"window must be 0…{_WINDOW} beams")
         slot, d2 = self._nearest(points[:, 0], points[:, 1], window)
         found = d2 < _FAR_D2
         return np.where(found, slot - _PAD, -1), np.where(found, np.sqrt(d2), np.inf)

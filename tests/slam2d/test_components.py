@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from lasermap_cli.slam2d.dynamic import foreground_blobs
-from lasermap_cli.slam2d.icp import _count_below, _solve3, icp_point_to_line, model_scan
+from lasermap_cli.slam2d.icp import (
+    ModelScan,
+    _count_below,
+    _solve3,
+    icp_point_to_line,
+    model_scan,
+)
 from lasermap_cli.slam2d.posegraph import Edge, compose_pose, optimise_pose_graph, relative_pose
 from lasermap_cli.slam2d.ransac import ransac_2d
 from lasermap_cli.slam2d.raycast import raycast
@@ -107,6 +114,21 @@ def test_ransac_brings_a_large_offset_into_the_icp_basin() -> None:
     assert np.hypot(*(res.pose[:2] - truth[:2])) < 0.01
 
 
+def _check_association(model: ModelScan, queries: np.ndarray, window: int) -> None:
+    beam, dist = model.associate(queries, window)
+    n = len(model.valid)
+    d = queries - model.origin
+    phi = np.mod(np.arctan2(d[:, 1], d[:, 0]) - (model.yaw + model.angle_min), 2 * math.pi)
+    centre = np.rint(phi / model.angle_increment).astype(int)
+    for q, c, b, r in zip(queries, centre, beam, dist, strict=True):
+        near = [k for k in range(c - window, c + window + 1) if 0 <= k < n and model.valid[k]]
+        if not near:
+            assert b == -1 and r == math.inf
+            continue
+        ref = [float(np.hypot(*(q - model.points[k]))) for k in near]
+        assert b == near[int(np.argmin(ref))] and r == pytest.approx(min(ref), abs=1e-12)
+
+
 def test_association_is_the_nearest_of_the_neighbouring_model_beams() -> None:
     """Against a direct reference: the projective beam ±window, beams without a model point
     skipped, −1 and inf outside the field of view or where no neighbour has a point."""
@@ -116,19 +138,13 @@ def test_association_is_the_nearest_of_the_neighbouring_model_beams() -> None:
     in_map = pts @ np.array([[c, s], [-s, c]]) + truth[:2]
     rng = np.random.default_rng(1)
     queries = np.concatenate([in_map, rng.uniform([-5, -5], [20, 15], (2000, 2))])
-    n = len(model.valid)
     for window in (0, 1, 2):
-        beam, dist = model.associate(queries, window)
-        d = queries - model.origin
-        phi = np.mod(np.arctan2(d[:, 1], d[:, 0]) - (model.yaw + model.angle_min), 2 * math.pi)
-        centre = np.rint(phi / model.angle_increment).astype(int)
-        for q, c, b, r in zip(queries, centre, beam, dist, strict=True):
-            near = [k for k in range(c - window, c + window + 1) if 0 <= k < n and model.valid[k]]
-            if not near:
-                assert b == -1 and r == math.inf
-                continue
-            ref = [float(np.hypot(*(q - model.points[k]))) for k in near]
-            assert b == near[int(np.argmin(ref))] and r == pytest.approx(min(ref), abs=1e-12)
+        _check_association(model, queries, window)
+    # a negative increment (beams counted clockwise) keeps the same rule: the projective beam
+    # index is then negative for almost every point, and those points find no model point
+    _check_association(
+        dataclasses.replace(model, angle_increment=-model.angle_increment), queries, 1
+    )
     with pytest.raises(ValueError, match="window"):
         model.associate(queries, 3)
 
