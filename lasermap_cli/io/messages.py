@@ -94,8 +94,8 @@ def frame_name(frame_id: str) -> str:
 
 
 def decode_laserscan(msg: Any) -> LaserScan:
-    """``sensor_msgs/LaserScan`` → `LaserScan` (ranges/intensities as float32 copies)."""
-    intensities = np.asarray(msg.intensities, dtype=np.float32)
+    """``sensor_msgs/LaserScan`` → `LaserScan` (ranges/intensities as float32 copies); a
+    clockwise scan (negative ``angle_increment``) is turned around (`LaserScan.counter_clockwise`)."""
     return LaserScan(
         stamp=stamp_seconds(msg.header.stamp),
         frame_id=frame_name(msg.header.frame_id),
@@ -106,8 +106,8 @@ def decode_laserscan(msg: Any) -> LaserScan:
         range_min=float(msg.range_min),
         range_max=float(msg.range_max),
         ranges=np.array(msg.ranges, dtype=np.float32),
-        intensities=intensities.copy(),
-    )
+        intensities=np.array(msg.intensities, dtype=np.float32),
+    ).counter_clockwise()
 
 
 def decode_joint_state(msg: Any) -> JointStateSample:

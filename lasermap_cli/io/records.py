@@ -6,6 +6,7 @@ them directly. Times are log time in seconds, float64.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -24,7 +25,9 @@ __all__ = [
 @dataclass(frozen=True)
 class LaserScan:
     """One ``sensor_msgs/LaserScan``. Beam i points at ``angle_min + i·angle_increment`` (rad)
-    in the scan frame's xy plane and was measured at ``stamp + i·time_increment``.
+    in the scan frame's xy plane and was measured at ``stamp + i·time_increment`` (the log
+    decoder makes ``angle_increment`` positive, `counter_clockwise`; ``time_increment`` is then
+    negative for a scanner that turns clockwise).
     Invalid returns (inf, NaN, outside [range_min, range_max]) are kept as they came.
     """
 
@@ -38,6 +41,27 @@ class LaserScan:
     range_max: float
     ranges: NDArray[np.float32]
     intensities: NDArray[np.float32] = field(default_factory=lambda: np.zeros(0, np.float32))
+
+    def counter_clockwise(self) -> LaserScan:
+        """This scan with its beams in the order of increasing angle: a clockwise scan
+        (negative ``angle_increment``) reversed, ``angle_min`` its last beam's angle and both
+        increments negated, so that every beam keeps its direction, time and values; else
+        itself."""
+        n = len(self.ranges)
+        if self.angle_increment >= 0 or n < 2:
+            return self
+        turned = np.arange(n - 1, -1, -1)
+        return dataclasses.replace(
+            self,
+            stamp=self.stamp + self.time_increment * (n - 1),
+            angle_min=self.angle_min + self.angle_increment * (n - 1),
+            angle_increment=-self.angle_increment,
+            time_increment=-self.time_increment,
+            ranges=self.ranges[turned],
+            intensities=self.intensities[turned]
+            if len(self.intensities) == n
+            else self.intensities,
+        )
 
     @property
     def angles(self) -> NDArray[np.float64]:

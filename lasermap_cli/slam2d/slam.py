@@ -344,6 +344,11 @@ def run_slam2d(
 
     for k, scan in enumerate(scans):
         n = len(scan.ranges)
+        if scan.angle_increment <= 0:
+            raise ValueError(
+                f"scan {k}: angle_increment {scan.angle_increment} is not positive "
+                "(the log decoder turns clockwise scans around; build LaserScans the same way)"
+            )
         t_mid = scan.stamp + scan.time_increment * (n - 1) / 2.0
         ranges = np.asarray(scan.ranges, np.float64)
         valid = scan.valid & (ranges <= p.model_range)
@@ -406,7 +411,7 @@ def run_slam2d(
                     use = _static_beams(p, target.grid, ranges, valid, angles, pred, scan)
                 rv = ranges[use]
                 pts = np.column_stack([rv * np.cos(angles[use]), rv * np.sin(angles[use])])
-                if p.deskew and scan.time_increment > 0:
+                if p.deskew and scan.time_increment != 0:
                     bt = scan.beam_times[use] - t_mid
                     pts = _deskew(pts, bt, vel)
                 res = _register(p, model, pts, pred, rng, force_ransac=p.ransac == "always")
@@ -448,7 +453,7 @@ def run_slam2d(
             if len(active) > 2:
                 finish(active.pop(0))
             r_int = ranges.copy()
-            if p.deskew and scan.time_increment > 0 and np.any(vel):
+            if p.deskew and scan.time_increment != 0 and np.any(vel):
                 r0 = np.where(valid, ranges, 0.0)
                 full = np.column_stack([r0 * np.cos(scan.angles), r0 * np.sin(scan.angles)])
                 bt = scan.beam_times - t_mid

@@ -224,6 +224,21 @@ def test_simple_decoders() -> None:
         assert tfs[0].parent == "base_link" and tfs[0].child == "laser" and tfs[0].static
 
 
+def test_a_clockwise_scan_is_turned_around() -> None:
+    """A negative angle increment: the same beams (direction, time, range, intensity), in the
+    order of increasing angle."""
+    ranges = np.array([1.0, 2.0, np.inf, 4.0, 5.0], np.float32)
+    for ts in (TS1, TS2):
+        msg = laserscan(STAMP, ranges, angle_min=0.5, angle_increment=-0.1, time_increment=1e-3)
+        scan = decode_laserscan(msg(ts))
+        assert scan.angle_increment == pytest.approx(0.1)
+        assert scan.time_increment == pytest.approx(-1e-3)
+        np.testing.assert_array_equal(scan.ranges, ranges[::-1])
+        np.testing.assert_array_equal(scan.intensities, np.arange(5, dtype=np.float32)[::-1])
+        np.testing.assert_allclose(scan.angles, (0.5 - 0.1 * np.arange(5))[::-1])
+        np.testing.assert_allclose(scan.beam_times, (STAMP + 1e-3 * np.arange(5))[::-1])
+
+
 # --------------------------------------------------------------------------- TransformBuffer
 
 

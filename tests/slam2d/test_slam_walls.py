@@ -31,6 +31,35 @@ def test_tracks_a_walk_around_the_room_to_millimetres() -> None:
     assert np.allclose(res.times, t)
 
 
+def test_a_clockwise_profiler_tracks_once_turned_around() -> None:
+    """The same walk logged by a profiler that counts its beams clockwise: `run_slam2d`
+    refuses such scans with a clear error, and turned around (as the log decoder does) they
+    track as well as the counter-clockwise ones."""
+    t, truth = loop_path(8.0, 25.0)
+    scans = make_scans(room_walls(), t, truth)
+    n = len(scans[0].ranges)
+    clockwise = [
+        dataclasses.replace(
+            s,
+            stamp=s.stamp + s.time_increment * (n - 1),
+            angle_min=s.angle_min + s.angle_increment * (n - 1),
+            angle_increment=-s.angle_increment,
+            time_increment=-s.time_increment,
+            ranges=s.ranges[::-1].copy(),
+        )
+        for s in scans
+    ]
+    with pytest.raises(ValueError, match="angle_increment"):
+        run_slam2d(clockwise, initial_pose=truth[0])
+    turned = [s.counter_clockwise() for s in clockwise]
+    np.testing.assert_allclose(turned[0].angles, scans[0].angles, atol=1e-12)
+    np.testing.assert_allclose(turned[0].beam_times, scans[0].beam_times, atol=1e-9)
+    res = run_slam2d(turned, initial_pose=truth[0])
+    ate, yaw = _errors(res, truth)
+    assert all(s.matched for s in res.status)
+    assert ate < 0.01 and yaw < 0.1
+
+
 def test_loop_closure_removes_most_of_the_end_to_start_drift() -> None:
     # few beams (3° apart) and noisy ranges (2 cm): the odometry-free tracking drifts measurably
     # over one loop. Seed 1 is pinned: with this much noise the submaps are distorted inside
