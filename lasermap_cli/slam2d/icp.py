@@ -72,8 +72,7 @@ class ModelScan:
         px, py, _, _ = self._padded
         phi = np.arctan2(y - self.origin[1], x - self.origin[0]) - (self.yaw + self.angle_min)
         centre = np.rint(np.mod(phi, 2 * math.pi) * (1.0 / self.angle_increment)).astype(np.intp)
-        # beyond beam −window − 1 and n + window, every candidate is padding (a negative
-        # increment, which puts every point below beam 0, finds none)
+        # from beam −window − 1 down and n + window up, every candidate is padding
         np.clip(centre, -window - 1, n + window, out=centre)
         b = centre[:, None] + np.arange(_PAD - window, _PAD + window + 1)[None, :]
         dx = x[:, None] - px[b]
