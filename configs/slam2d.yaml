@@ -36,6 +36,10 @@ icp_iterations: 20       # maximum iterations
 icp_max_distance: 0.3    # first correspondence gate, m (halves each iteration)
 icp_min_distance: 0.05   # final correspondence gate, m
 icp_huber: 0.02          # Huber threshold of the point-to-line residuals, m
+icp_weak_axis_search: 0.3  # when a translation is observed by under 3 returns (a corridor's
+                         # axis), the returns that see it vote for a shift along it within ± this,
+                         # m; the winner restarts the last ICP steps (the far returns a shrunken
+                         # gate drops); 0: off
 motion_sigma_xy: 0.01    # σ of the constant-velocity prediction per scan, m: a prior in ICP, so
                          # along a direction the scan cannot observe (a corridor's axis) the
                          # prediction holds; lower trusts the prediction more

@@ -59,6 +59,12 @@ class Slam2dConfig(StageConfig):
     icp_max_distance: float = Field(0.3, gt=0, description="first correspondence gate, m")
     icp_min_distance: float = Field(0.05, gt=0, description="final correspondence gate, m")
     icp_huber: float = Field(0.02, gt=0, description="Huber threshold of the residuals, m")
+    icp_weak_axis_search: float = Field(
+        0.3,
+        ge=0,
+        description="a weakly observed translation is checked by a vote of the returns that "
+        "see it, over ± this, m (0: off)",
+    )
     motion_sigma_xy: float = Field(
         0.01, gt=0, description="σ of the constant-velocity prediction per scan, m"
     )

@@ -34,6 +34,8 @@ _FAR = 1e10  # coordinate of a missing model point: its squared distance is ≈ 
 _FAR_D2 = 1e18
 _WINDOW = 2  # the widest association window, beams
 _PAD = 2 * _WINDOW + 1  # padding slots before the first beam and after the last
+_WEAK_RETURNS = 3.0  # a translation observed by less is weak (`_weak_axis_vote`)
+_SEES_AXIS = 0.7  # |normal · weak axis| of a return that sees it (≈ 45°)
 
 
 @dataclass(frozen=True)
@@ -264,6 +266,85 @@ def _line_terms(
     return e, J
 
 
+def _weak_axis_vote(
+    model: ModelScan,
+    pose: F64,
+    q: tuple[F64, F64],
+    slot: NDArray[np.intp],
+    dist: F64,
+    *,
+    search: float,
+    gate: float,
+    used_gate: float,
+) -> F64 | None:
+    """A better start along the least observed translation, or None.
+
+    ``q`` are the scene points at ``pose``, ``slot`` and ``dist`` their association. When the
+    points ICP ended with (within ``used_gate``) constrain one translation by less than three
+    returns' worth of point-to-line information (a corridor's axis), the returns within
+    ``gate`` whose normals lie within about 45° of that axis vote for a shift along it: each
+    for the shifts in ±``search`` (1 cm steps) that bring it within 3 cm of its model line (the
+    residual is linear in the shift). The shift with the most votes wins when at least 3
+    returns, and 2 more than for no shift, agree. This recovers the few far returns (a
+    corridor's end wall) that the Huber weights and the shrinking gate let go of once the
+    prediction had run ahead of them."""
+    near = dist < gate
+    if np.count_nonzero(near) < 3:
+        return None
+    e, J = _line_terms(model, slot[near], q[0][near], q[1][near], pose)
+    used = dist[near] < used_gate
+    (a, b), (_, c) = (J[used, :2].T @ J[used, :2]).tolist()
+    weakest = (a + c) / 2 - math.hypot((a - c) / 2, b)
+    if weakest >= _WEAK_RETURNS:
+        return None
+    # the eigenvector of the smaller eigenvalue
+    u = np.array([b, weakest - a]) if abs(b) > 1e-12 else np.array([float(a <= c), float(a > c)])
+    u /= np.hypot(*u)
+    along = J[:, 0] * u[0] + J[:, 1] * u[1]
+    see = np.abs(along) >= _SEES_AXIS
+    if np.count_nonzero(see) < 3:
+        return None
+    shifts = np.arange(-round(search / 0.01), round(search / 0.01) + 1) * 0.01
+    votes = (np.abs(e[see][None, :] + shifts[:, None] * along[see][None, :]) < 0.03).sum(axis=1)
+    best = int(np.argmax(votes))
+    if votes[best] < 3 or votes[best] < votes[len(shifts) // 2] + 2:
+        return None
+    start = pose.copy()
+    start[:2] += shifts[best] * u
+    return start
+
+
+def _refine_at_gate(
+    model: ModelScan,
+    sx: F64,
+    sy: F64,
+    pose: F64,
+    pred: F64,
+    P: F64,
+    min_distance: float,
+    huber: float,
+    iterations: int = 3,
+) -> F64 | None:
+    """A few ICP steps from ``pose`` with the gate at twice, then at ``min_distance`` (None
+    when fewer than 3 points match)."""
+    gate = 2 * min_distance
+    for _ in range(iterations):
+        qx, qy = _transform(pose, sx, sy)
+        slot, d2 = model._nearest(qx, qy, 1)
+        ok = np.sqrt(d2) < gate
+        if np.count_nonzero(ok) < 3:
+            return None
+        e, J = _line_terms(model, slot[ok], qx[ok], qy[ok], pose)
+        ae = np.abs(e)
+        w = np.where(ae <= huber, 1.0, huber / np.maximum(ae, 1e-12))
+        dp = pose - pred
+        dp[2] = math.remainder(dp[2], 2 * math.pi)
+        Jw = J * w[:, None]
+        pose = pose - _solve3(Jw.T @ J + P, Jw.T @ e + P.diagonal() * dp)
+        gate = min_distance
+    return pose
+
+
 def icp_point_to_line(
     model: ModelScan,
     scene: F64,
@@ -279,6 +360,7 @@ def icp_point_to_line(
     prior_sigma_yaw: float = math.radians(0.5),
     range_sigma: float = 0.01,
     tolerance: float = 1e-4,
+    weak_axis_search: float = 0.0,
 ) -> IcpResult:
     """Align ``scene`` ((N, 2) points in the sensor frame) to ``model`` from ``pose0``.
 
@@ -286,6 +368,9 @@ def icp_point_to_line(
     iteration); residuals get Huber weights (threshold ``huber``, metres). ``prediction`` (default
     ``pose0``) is a prior with σ ``prior_sigma_xy`` (m) and ``prior_sigma_yaw`` (rad) against
     residuals of σ ``range_sigma`` (m). Stops when the update is below ``tolerance`` (m, rad).
+    With ``weak_axis_search`` > 0 (m), a weakly observed translation is checked by a vote of
+    the returns that see it (`_weak_axis_vote`) and, when it finds a better shift, the final
+    gate's iterations run again from there.
     """
     pose = np.asarray(pose0, np.float64).copy()
     pred = pose.copy() if prediction is None else np.asarray(prediction, np.float64)
@@ -326,6 +411,25 @@ def icp_point_to_line(
     qx, qy = _transform(pose, sx, sy)
     slot, d2 = model._nearest(qx, qy, 1)
     dist = np.sqrt(d2)
+    if weak_axis_search > 0:
+        start = _weak_axis_vote(
+            model,
+            pose,
+            (qx, qy),
+            slot,
+            dist,
+            search=weak_axis_search,
+            gate=max_distance,
+            used_gate=min_distance,
+        )
+        moved = None
+        if start is not None:
+            moved = _refine_at_gate(model, sx, sy, start, pred, P, min_distance, huber)
+        if moved is not None:
+            pose = moved
+            qx, qy = _transform(pose, sx, sy)
+            slot, d2 = model._nearest(qx, qy, 1)
+            dist = np.sqrt(d2)
     overlap = int(np.count_nonzero(d2 < _FAR_D2))
     # inliers: within the first gate of a model point and ``inlier_distance`` of its line (the
     # model may be sampled sparsely: its points can be far apart along a wall)

@@ -80,6 +80,7 @@ class Slam2dParams:
     icp_max_distance: float = 0.3
     icp_min_distance: float = 0.05
     icp_huber: float = 0.02
+    icp_weak_axis_search: float = 0.3
     motion_sigma_xy: float = 0.01
     motion_sigma_yaw_deg: float = 0.5
     range_sigma: float = 0.01
@@ -639,6 +640,7 @@ def _register(
         min_distance=p.icp_min_distance,
         inlier_distance=p.inlier_distance,
         huber=p.icp_huber,
+        weak_axis_search=p.icp_weak_axis_search,
         prior_sigma_xy=p.motion_sigma_xy,
         prior_sigma_yaw=math.radians(p.motion_sigma_yaw_deg),
         range_sigma=p.range_sigma,

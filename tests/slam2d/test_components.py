@@ -92,6 +92,50 @@ def test_point_to_line_icp_recovers_a_small_offset() -> None:
     assert res.inlier_ratio > 0.95 and res.rms < 0.02
 
 
+def test_the_weak_axis_vote_recovers_a_corridor_end_the_gate_dropped() -> None:
+    """A corridor whose axis only four returns see (a 35 cm post 9 m ahead) and a prediction
+    12 cm ahead: the Huber weights and the prior hold ICP near the prediction until its gate
+    drops the post; the returns that see the axis vote it back (the 1 cm prior against four
+    returns still holds the solution a few centimetres towards the prediction)."""
+    corridor = np.array(
+        [
+            [-50.0, 0.0, 60.0, 0.0],
+            [-50.0, 2.4, 60.0, 2.4],
+            [15.0, 1.0, 15.0, 1.35],
+            [15.0, 1.35, 15.3, 1.35],
+            [15.3, 1.35, 15.3, 1.0],
+            [15.3, 1.0, 15.0, 1.0],
+        ]
+    )
+    truth = np.array([6.0, 1.2, 0.0])
+    grid = TsdGrid(0.05, 0.1)
+    for k in range(5):
+        r = cast(corridor, truth[:2], truth[2] + ANGLES, 20.0)
+        r += np.random.default_rng(k).normal(0, 0.003, BEAMS)
+        grid.integrate(truth[:2], 0.0, float(ANGLES[0]), FOV / (BEAMS - 1), r, np.isfinite(r))
+    r_model = raycast(grid, truth[:2], 0.0, ANGLES, range_min=0.1, range_max=20.0)
+    model = model_scan(
+        truth[:2], 0.0, float(ANGLES[0]), FOV / (BEAMS - 1), r_model, gradient=grid.gradient
+    )
+    r = cast(corridor, truth[:2], ANGLES, 20.0)
+    ok = np.isfinite(r)
+    scene = np.column_stack([r[ok] * np.cos(ANGLES[ok]), r[ok] * np.sin(ANGLES[ok])])
+    ahead = truth + np.array([0.12, 0.0, 0.0])
+    held = icp_point_to_line(model, scene, ahead)
+    voted = icp_point_to_line(model, scene, ahead, weak_axis_search=0.3)
+    assert abs(held.pose[0] - truth[0]) > 0.1
+    assert abs(voted.pose[0] - truth[0]) < 0.05
+    assert abs(voted.pose[1] - truth[1]) < 0.01
+    # nearer the truth the data hold by themselves, and the vote changes nothing
+    near = icp_point_to_line(model, scene, truth + np.array([0.04, 0.0, 0.0]))
+    assert np.array_equal(
+        near.pose,
+        icp_point_to_line(
+            model, scene, truth + np.array([0.04, 0.0, 0.0]), weak_axis_search=0.3
+        ).pose,
+    )
+
+
 def test_ransac_brings_a_large_offset_into_the_icp_basin() -> None:
     truth = np.array([6.3, 1.6, 0.33])
     model, pts = _model_and_scene(truth, np.array([6.0, 1.5, 0.3]))
