@@ -329,20 +329,41 @@ def _refine_at_gate(
     when fewer than 3 points match)."""
     gate = 2 * min_distance
     for _ in range(iterations):
-        qx, qy = _transform(pose, sx, sy)
-        slot, d2 = model._nearest(qx, qy, 1)
-        ok = np.sqrt(d2) < gate
-        if np.count_nonzero(ok) < 3:
+        delta = _step(model, sx, sy, pose, pred, P, gate, huber)
+        if delta is None:
             return None
-        e, J = _line_terms(model, slot[ok], qx[ok], qy[ok], pose)
-        ae = np.abs(e)
-        w = np.where(ae <= huber, 1.0, huber / np.maximum(ae, 1e-12))
-        dp = pose - pred
-        dp[2] = math.remainder(dp[2], 2 * math.pi)
-        Jw = J * w[:, None]
-        pose = pose - _solve3(Jw.T @ J + P, Jw.T @ e + P.diagonal() * dp)
+        pose = pose + delta
         gate = min_distance
     return pose
+
+
+def _step(
+    model: ModelScan,
+    sx: F64,
+    sy: F64,
+    pose: F64,
+    pred: F64,
+    P: F64,
+    gate: float,
+    huber: float,
+) -> F64 | None:
+    """One Gauss-Newton step of the Huber-weighted point-to-line cost plus the prior ``P`` at
+    the prediction, over the points within ``gate`` of the model (None when fewer than 3).
+
+    The step is a rotation about the current sensor position plus a translation: additive in
+    (x, y, yaw), because the Jacobian's rotation column uses the arm from the sensor."""
+    qx, qy = _transform(pose, sx, sy)
+    slot, d2 = model._nearest(qx, qy, 1)
+    ok = np.sqrt(d2) < gate
+    if np.count_nonzero(ok) < 3:
+        return None
+    e, J = _line_terms(model, slot[ok], qx[ok], qy[ok], pose)
+    ae = np.abs(e)
+    w = np.where(ae <= huber, 1.0, huber / np.maximum(ae, 1e-12))
+    dp = pose - pred
+    dp[2] = math.remainder(dp[2], 2 * math.pi)
+    Jw = J * w[:, None]
+    return -_solve3(Jw.T @ J + P, Jw.T @ e + P.diagonal() * dp)
 
 
 def icp_point_to_line(
@@ -387,22 +408,9 @@ def icp_point_to_line(
     sx = np.ascontiguousarray(scene[:, 0], np.float64)
     sy = np.ascontiguousarray(scene[:, 1], np.float64)
     for it in range(1, iterations + 1):  # noqa: B007 (the count is reported)
-        qx, qy = _transform(pose, sx, sy)
-        slot, d2 = model._nearest(qx, qy, 1)
-        ok = np.sqrt(d2) < gate
-        if np.count_nonzero(ok) < 3:
+        delta = _step(model, sx, sy, pose, pred, P, gate, huber)
+        if delta is None:
             break
-        e, J = _line_terms(model, slot[ok], qx[ok], qy[ok], pose)
-        ae = np.abs(e)
-        w = np.where(ae <= huber, 1.0, huber / np.maximum(ae, 1e-12))
-        dp = pose - pred
-        dp[2] = math.remainder(dp[2], 2 * math.pi)
-        Jw = J * w[:, None]
-        H = Jw.T @ J + P
-        g = Jw.T @ e + P.diagonal() * dp
-        delta = -_solve3(H, g)
-        # δ is a rotation about the current sensor position plus a translation: additive in
-        # (x, y, yaw) because the Jacobian's rotation column uses the arm from the sensor
         pose = pose + delta
         gate = max(min_distance, gate * 0.5)
         if gate <= min_distance and max(map(abs, delta.tolist())) < tolerance:
