@@ -26,7 +26,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["IcpResult", "ModelScan", "icp_point_to_line", "model_scan"]
+__all__ = ["IcpResult", "ModelScan", "icp_point_to_line", "model_scan", "weakest_direction"]
 
 F64 = NDArray[np.float64]
 
@@ -249,6 +249,16 @@ def _count_below(H: F64, level: float) -> int:
     return (a < 0) + (m2 / a < 0) + (m3 / m2 < 0)
 
 
+def weakest_direction(H: F64) -> tuple[float, F64]:
+    """Smaller eigenvalue of the symmetric 2 × 2 ``H`` (a translational information block) and
+    its unit eigenvector: how well, and along which axis, the least observed translation is
+    constrained."""
+    (a, b), (_, c) = H[:2, :2].tolist()
+    value = (a + c) / 2 - math.hypot((a - c) / 2, b)
+    u = np.array([b, value - a]) if abs(b) > 1e-12 else np.array([float(a <= c), float(a > c)])
+    return value, u / np.hypot(*u)
+
+
 def _transform(pose: F64, x: F64, y: F64) -> tuple[F64, F64]:
     c, s = math.cos(pose[2]), math.sin(pose[2])
     return c * x - s * y + pose[0], s * x + c * y + pose[1]
@@ -267,39 +277,24 @@ def _line_terms(
 
 
 def _weak_axis_vote(
-    model: ModelScan,
-    pose: F64,
-    q: tuple[F64, F64],
-    slot: NDArray[np.intp],
-    dist: F64,
-    *,
-    search: float,
-    gate: float,
-    used_gate: float,
+    pose: F64, e: F64, J: F64, used: NDArray[np.bool_], *, search: float
 ) -> F64 | None:
     """A better start along the least observed translation, or None.
 
-    ``q`` are the scene points at ``pose``, ``slot`` and ``dist`` their association. When the
-    points ICP ended with (within ``used_gate``) constrain one translation by less than three
-    returns' worth of point-to-line information (a corridor's axis), the returns within
-    ``gate`` whose normals lie within about 45° of that axis vote for a shift along it: each
-    for the shifts in ±``search`` (1 cm steps) that bring it within 3 cm of its model line (the
-    residual is linear in the shift). The shift with the most votes wins when at least 3
-    returns, and 2 more than for no shift, agree. This recovers the few far returns (a
-    corridor's end wall) that the Huber weights and the shrinking gate let go of once the
-    prediction had run ahead of them."""
-    near = dist < gate
-    if np.count_nonzero(near) < 3:
+    ``e`` and ``J`` are the point-to-line residuals and Jacobians at ``pose`` of the scene points
+    within the first gate, ``used`` those within the final gate (the ones ICP ended with). When
+    these constrain one translation by less than three returns' worth of information (a
+    corridor's axis), the returns whose normals lie within about 45° of that axis vote for a
+    shift along it: each for the shifts in ±``search`` (1 cm steps) that bring it within 3 cm
+    of its model line (the residual is linear in the shift). The shift with the most votes wins
+    when at least 3 returns, and 2 more than for no shift, agree. This recovers the few far
+    returns (a corridor's end wall) that the Huber weights and the shrinking gate let go of once
+    the prediction had run ahead of them."""
+    if len(e) < 3:
         return None
-    e, J = _line_terms(model, slot[near], q[0][near], q[1][near], pose)
-    used = dist[near] < used_gate
-    (a, b), (_, c) = (J[used, :2].T @ J[used, :2]).tolist()
-    weakest = (a + c) / 2 - math.hypot((a - c) / 2, b)
+    weakest, u = weakest_direction(J[used, :2].T @ J[used, :2])
     if weakest >= _WEAK_RETURNS:
         return None
-    # the eigenvector of the smaller eigenvalue
-    u = np.array([b, weakest - a]) if abs(b) > 1e-12 else np.array([float(a <= c), float(a > c)])
-    u /= np.hypot(*u)
     along = J[:, 0] * u[0] + J[:, 1] * u[1]
     see = np.abs(along) >= _SEES_AXIS
     if np.count_nonzero(see) < 3:
@@ -314,56 +309,57 @@ def _weak_axis_vote(
     return start
 
 
-def _refine_at_gate(
-    model: ModelScan,
-    sx: F64,
-    sy: F64,
-    pose: F64,
-    pred: F64,
-    P: F64,
-    min_distance: float,
-    huber: float,
-    iterations: int = 3,
-) -> F64 | None:
-    """A few ICP steps from ``pose`` with the gate at twice, then at ``min_distance`` (None
-    when fewer than 3 points match)."""
-    gate = 2 * min_distance
-    for _ in range(iterations):
-        delta = _step(model, sx, sy, pose, pred, P, gate, huber)
-        if delta is None:
+@dataclass(frozen=True)
+class _Objective:
+    """The Huber-weighted point-to-line cost of a scene against a model plus the prior ``P`` at
+    the prediction ``pred``; ``sx``, ``sy`` are the scene points in the sensor frame."""
+
+    model: ModelScan
+    sx: F64
+    sy: F64
+    pred: F64
+    P: F64
+    huber: float
+
+    def step(self, pose: F64, gate: float) -> F64 | None:
+        """One Gauss-Newton step over the points within ``gate`` of the model (None when fewer
+        than 3). The step is a rotation about the current sensor position plus a translation:
+        additive in (x, y, yaw), because the Jacobian's rotation column uses the arm from the
+        sensor."""
+        qx, qy = _transform(pose, self.sx, self.sy)
+        slot, d2 = self.model._nearest(qx, qy, 1)
+        ok = np.sqrt(d2) < gate
+        if np.count_nonzero(ok) < 3:
             return None
-        pose = pose + delta
-        gate = min_distance
-    return pose
+        e, J = _line_terms(self.model, slot[ok], qx[ok], qy[ok], pose)
+        ae = np.abs(e)
+        w = np.where(ae <= self.huber, 1.0, self.huber / np.maximum(ae, 1e-12))
+        dp = pose - self.pred
+        dp[2] = math.remainder(dp[2], 2 * math.pi)
+        Jw = J * w[:, None]
+        return -_solve3(Jw.T @ J + self.P, Jw.T @ e + self.P.diagonal() * dp)
 
+    def refine_at_gate(self, pose: F64, min_distance: float, iterations: int = 3) -> F64 | None:
+        """A few steps from ``pose`` with the gate at twice, then at ``min_distance`` (None when
+        fewer than 3 points match)."""
+        gate = 2 * min_distance
+        for _ in range(iterations):
+            delta = self.step(pose, gate)
+            if delta is None:
+                return None
+            pose = pose + delta
+            gate = min_distance
+        return pose
 
-def _step(
-    model: ModelScan,
-    sx: F64,
-    sy: F64,
-    pose: F64,
-    pred: F64,
-    P: F64,
-    gate: float,
-    huber: float,
-) -> F64 | None:
-    """One Gauss-Newton step of the Huber-weighted point-to-line cost plus the prior ``P`` at
-    the prediction, over the points within ``gate`` of the model (None when fewer than 3).
-
-    The step is a rotation about the current sensor position plus a translation: additive in
-    (x, y, yaw), because the Jacobian's rotation column uses the arm from the sensor."""
-    qx, qy = _transform(pose, sx, sy)
-    slot, d2 = model._nearest(qx, qy, 1)
-    ok = np.sqrt(d2) < gate
-    if np.count_nonzero(ok) < 3:
-        return None
-    e, J = _line_terms(model, slot[ok], qx[ok], qy[ok], pose)
-    ae = np.abs(e)
-    w = np.where(ae <= huber, 1.0, huber / np.maximum(ae, 1e-12))
-    dp = pose - pred
-    dp[2] = math.remainder(dp[2], 2 * math.pi)
-    Jw = J * w[:, None]
-    return -_solve3(Jw.T @ J + P, Jw.T @ e + P.diagonal() * dp)
+    def at(self, pose: F64, gate: float) -> tuple[int, F64, F64, F64]:
+        """At ``pose``: the overlap (points with a model correspondence) and, of the points
+        within ``gate`` of the model, their distances, point-to-line residuals and Jacobians."""
+        qx, qy = _transform(pose, self.sx, self.sy)
+        slot, d2 = self.model._nearest(qx, qy, 1)
+        dist = np.sqrt(d2)
+        near = np.flatnonzero(dist < gate)
+        e, J = _line_terms(self.model, slot[near], qx[near], qy[near], pose)
+        return int(np.count_nonzero(d2 < _FAR_D2)), dist[near], e, J
 
 
 def icp_point_to_line(
@@ -405,53 +401,38 @@ def icp_point_to_line(
     H = np.zeros((3, 3))
     it = 0
     gate = max_distance
-    sx = np.ascontiguousarray(scene[:, 0], np.float64)
-    sy = np.ascontiguousarray(scene[:, 1], np.float64)
+    cost = _Objective(
+        model,
+        np.ascontiguousarray(scene[:, 0], np.float64),
+        np.ascontiguousarray(scene[:, 1], np.float64),
+        pred,
+        P,
+        huber,
+    )
     for it in range(1, iterations + 1):  # noqa: B007 (the count is reported)
-        delta = _step(model, sx, sy, pose, pred, P, gate, huber)
+        delta = cost.step(pose, gate)
         if delta is None:
             break
         pose = pose + delta
         gate = max(min_distance, gate * 0.5)
         if gate <= min_distance and max(map(abs, delta.tolist())) < tolerance:
             break
-    # quality at the solution
-    qx, qy = _transform(pose, sx, sy)
-    slot, d2 = model._nearest(qx, qy, 1)
-    dist = np.sqrt(d2)
+    # quality at the solution (after a weak-axis vote's restart, if one moved it)
+    overlap, dist, e, J = cost.at(pose, max_distance)
     if weak_axis_search > 0:
-        start = _weak_axis_vote(
-            model,
-            pose,
-            (qx, qy),
-            slot,
-            dist,
-            search=weak_axis_search,
-            gate=max_distance,
-            used_gate=min_distance,
-        )
-        moved = None
-        if start is not None:
-            moved = _refine_at_gate(model, sx, sy, start, pred, P, min_distance, huber)
+        start = _weak_axis_vote(pose, e, J, dist < min_distance, search=weak_axis_search)
+        moved = None if start is None else cost.refine_at_gate(start, min_distance)
         if moved is not None:
             pose = moved
-            qx, qy = _transform(pose, sx, sy)
-            slot, d2 = model._nearest(qx, qy, 1)
-            dist = np.sqrt(d2)
-    overlap = int(np.count_nonzero(d2 < _FAR_D2))
+            overlap, dist, e, J = cost.at(pose, max_distance)
     # inliers: within the first gate of a model point and ``inlier_distance`` of its line (the
     # model may be sampled sparsely: its points can be far apart along a wall)
-    near = np.flatnonzero(dist < max_distance)
-    px, py, pnx, pny = model._padded
-    sn = slot[near]
-    line = np.abs(pnx[sn] * (qx[near] - px[sn]) + pny[sn] * (qy[near] - py[sn]))
-    inl = near[line < inlier_distance]
-    n_in = len(inl)
+    inl = np.abs(e) < inlier_distance
+    n_in = int(np.count_nonzero(inl))
     degenerate = 0
     if n_in >= 3:
-        e, J = _line_terms(model, slot[inl], qx[inl], qy[inl], pose)
-        H = J.T @ J
-        rms = float(np.sqrt(np.mean(e * e)))
+        H = J[inl].T @ J[inl]
+        rms = float(np.sqrt(np.mean(e[inl] * e[inl])))
         # directions where the data carry less information than the prediction
         degenerate = _count_below(H, float(P[0, 0]))
     else:

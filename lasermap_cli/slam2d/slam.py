@@ -38,7 +38,13 @@ from numpy.typing import NDArray
 
 from lasermap_cli.io.records import LaserScan
 from lasermap_cli.slam2d.dynamic import foreground_blobs
-from lasermap_cli.slam2d.icp import IcpResult, ModelScan, icp_point_to_line, model_scan
+from lasermap_cli.slam2d.icp import (
+    IcpResult,
+    ModelScan,
+    icp_point_to_line,
+    model_scan,
+    weakest_direction,
+)
 from lasermap_cli.slam2d.loopclosure import PointMap, match_submaps, point_map, voxel_downsample
 from lasermap_cli.slam2d.odometry import ProfilerOdometry
 from lasermap_cli.slam2d.posegraph import Edge, compose_pose, optimise_pose_graph, relative_pose
@@ -589,8 +595,7 @@ def _weakest(res: IcpResult | None) -> float:
     """Smallest eigenvalue of the translational block of ``res.information`` (NaN: none)."""
     if res is None or not np.all(np.isfinite(res.information)):
         return math.nan
-    (a, b), (_, c) = res.information[:2, :2].tolist()
-    return (a + c) / 2 - math.hypot((a - c) / 2, b)
+    return weakest_direction(res.information)[0]
 
 
 def _good(p: Slam2dParams, res: IcpResult) -> bool:
