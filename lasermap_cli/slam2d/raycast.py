@@ -80,7 +80,7 @@ def raycast(
     pts = (origin[None, None, :] + ts[None, :, None] * dirs[idx][:, None, :]).reshape(-1, 2)
     # most samples lie in unknown space (the grid stores only the band around surfaces): one
     # lookup rules them out, the bilinear sample runs on the rest
-    cand = np.flatnonzero(grid.maybe_known(pts))
+    cand = np.flatnonzero(grid.weight_at(pts) > 0)
     s, known = grid.sample(pts[cand])
     value = np.zeros(len(pts))
     value[cand] = s

@@ -130,33 +130,19 @@ class TsdGrid:
         ok = inside & np.isfinite(value)
         return np.where(ok, value, 0.0), ok
 
-    def maybe_known(self, xy: F64) -> NDArray[np.bool_]:
-        """False where `sample` is certainly not valid: the cell nearest to the point (one of
-        the 4 it interpolates) is unknown or outside. One lookup per point instead of four."""
+    def weight_at(self, xy: F64) -> F64:
+        """Integration weight of the cell containing each of the (N, 2) points (0 outside).
+        That cell is one of the 4 `sample` interpolates: where its weight is 0, `sample` is not
+        valid (one lookup instead of four rules a point out)."""
         rows, cols = self.shape
-        if rows < 2 or cols < 2:
-            return np.zeros(len(xy), bool)
+        if rows == 0 or cols == 0 or len(xy) == 0:
+            return np.zeros(len(xy))
         inv = 1.0 / self.cell_size
         i = np.floor(xy[:, 0] * inv).astype(np.intp) - self.gx0
         j = np.floor(xy[:, 1] * inv).astype(np.intp) - self.gy0
         inside = (i >= 0) & (j >= 0) & (i < cols) & (j < rows)
-        out: NDArray[np.bool_] = inside & (
-            self.weight.ravel()[np.where(inside, j * cols + i, 0)] > 0
-        )
-        return out
-
-    def weight_at(self, xy: F64) -> F64:
-        """Integration weight of the cell containing each of the (N, 2) points (0 outside)."""
-        rows, cols = self.shape
-        out = np.zeros(len(xy))
-        if rows == 0 or cols == 0 or len(xy) == 0:
-            return out
-        inv = 1.0 / self.cell_size
-        i = np.floor(xy[:, 0] * inv).astype(np.int64) - self.gx0
-        j = np.floor(xy[:, 1] * inv).astype(np.int64) - self.gy0
-        inside = (i >= 0) & (j >= 0) & (i < cols) & (j < rows)
-        out[inside] = self.weight[j[inside], i[inside]]
-        return out
+        weight = self.weight.ravel()[np.where(inside, j * cols + i, 0)]
+        return np.where(inside, weight, 0.0).astype(np.float64)
 
     def gradient(self, xy: F64) -> tuple[F64, NDArray[np.bool_]]:
         """(N, 2) gradient of the signed distance (central differences, one cell apart)."""

@@ -201,7 +201,7 @@ def test_the_known_prefilter_never_drops_a_valid_sample() -> None:
     c = grid.cell_size
     xy = rng.uniform([x0 - 1, y0 - 1], [x0 + cols * c + 1, y0 + rows * c + 1], (200_000, 2))
     _, valid = grid.sample(xy)
-    maybe = grid.maybe_known(xy)
+    maybe = grid.weight_at(xy) > 0
     assert valid.sum() > 1000
     assert np.all(maybe[valid])
     assert maybe.mean() < 0.3  # it does rule out most of the unknown space
