@@ -27,8 +27,18 @@ semirigid_match_distance: 0.1 # pair distance, m
 smooth_horizontal: 0.01  # x, y, m/√s
 smooth_vertical: 0.03    # z, m/√s
 smooth_yaw_deg: 0.3      # rotation about z, deg/√s
-smooth_tilt_deg: 1.0     # rotations about x and y (roll, pitch), deg/√s
+smooth_tilt_deg: 3.0     # rotations about x and y (roll, pitch), deg/√s (3 with the gait
+                         # prior below; without it, 1 is better)
 prior_translation: 0.05  # σ holding each rig position near the input trajectory, m (0: off)
+# the gait prior (a walking carrier): the body roll sways at the stride frequency, the body
+# pitch nods and the height bobs at the step frequency; an oscillator prior at those
+# frequencies carries the sway through the stretches where the scan line cannot see it
+gait_step_hz: auto       # steps per second, Hz; auto: from the input trajectory's heading
+                         # wobble and sideways sway (off when none shows); null: off (a trolley,
+                         # a robot)
+gait_tilt_sigma_deg: 30.0 # how far the roll and pitch may depart from a sway and nod at those
+                         # frequencies (σ of D³θ + ω²Dθ over the gait strength), deg/s^2.5
+gait_height_sigma: 0.3   # … the height from a bob, m/s^2.5
 normal_neighbours: 10    # neighbours of a normal estimate (same time block)
 min_planarity: 0.7       # flatness needed at a pair's target: (λ₂ − λ₃)/λ₁ of its neighbourhood
                          # (1 flat; a single scan line or a blob scores low)

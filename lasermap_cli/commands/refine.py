@@ -210,6 +210,7 @@ def run_stage(
         "pairs": semirigid[-1].pairs if semirigid else 0,
         "rms_before_mm": round(iterations[0].rms_m * 1000, 3) if iterations else 0.0,
         "floor_height": result.floor_height,
+        "gait_step_hz": result.gait_step_hz,
         "converged": result.converged,
         "iterations": [it.as_dict() for it in iterations],
         "robust": {

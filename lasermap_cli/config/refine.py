@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from lasermap_cli.config.base import StageConfig
 
@@ -35,9 +35,20 @@ class RefineConfig(StageConfig):
     )
     smooth_vertical: float = Field(0.03, gt=0, description="… in z, m/√s")
     smooth_yaw_deg: float = Field(0.3, gt=0, description="… of its rotation about z, deg/√s")
-    smooth_tilt_deg: float = Field(1.0, gt=0, description="… about x and y, deg/√s")
+    smooth_tilt_deg: float = Field(3.0, gt=0, description="… about x and y, deg/√s")
     prior_translation: float = Field(
         0.05, ge=0, description="σ holding each rig position near the input trajectory, m (0: off)"
+    )
+    gait_step_hz: float | Literal["auto"] | None = Field(
+        "auto",
+        description="the carrier's steps per second, Hz (auto: from the input trajectory's "
+        "sway; null: no gait prior)",
+    )
+    gait_tilt_sigma_deg: float = Field(
+        30.0, gt=0, description="σ of the sway and nod oscillator's residual, deg/s^2.5"
+    )
+    gait_height_sigma: float = Field(
+        0.3, gt=0, description="σ of the bob oscillator's residual, m/s^2.5"
     )
     normal_neighbours: int = Field(10, ge=3, description="neighbours of a normal estimate")
     min_planarity: float = Field(
@@ -66,3 +77,17 @@ class RefineConfig(StageConfig):
     )
     workers: int = Field(-1, description="k-d tree query threads (-1: all cores)")
     figure_points: int = Field(400_000, ge=1000, description="points drawn in the PNG previews")
+
+    @field_validator("gait_step_hz", mode="before")
+    @classmethod
+    def _steps_per_second(cls, value: Any) -> Any:
+        """A number of steps per second in (0, 5], ``auto`` or null."""
+        if value is None or value == "auto":
+            return value
+        try:
+            hz = float(value)
+        except (TypeError, ValueError):
+            raise ValueError("expected steps per second (a number), auto or null") from None
+        if not 0.0 < hz <= 5.0:
+            raise ValueError(f"{hz:g} steps per second is outside (0, 5]")
+        return hz

@@ -9,8 +9,12 @@ twists (`Blend`), so its terms reach up to four nodes (`NormalEquations.add_blen
 the gauge fixed the matrix is symmetric positive definite: block-tridiagonal (the slice chain)
 plus the links between slices far apart in time.
 
+Priors over runs of consecutive nodes (`NormalEquations.add_stencil_terms`: the gait prior's
+finite differences over four slices) add blocks up to three nodes apart (``bands``).
+
 Solver: conjugate gradients preconditioned by the *banded Cholesky* factor
-(`scipy.linalg.cholesky_banded`, bandwidth 11) of the block-tridiagonal part. scipy has no sparse
+(`scipy.linalg.cholesky_banded`, bandwidth 11, or 23 with four-node stencils) of the
+block-banded part. scipy has no sparse
 Cholesky (scikit-sparse/CHOLMOD ships only a source package needing SuiteSparse headers), and
 SuperLU in symmetric mode (kept as ``method="lu"``) suffers fill-in from the many links: ≈10 s per
 solve at 15k unknowns, far too slow for the 116k of the paper-sized survey, while the
@@ -93,7 +97,8 @@ class Blend:
 @dataclass
 class NormalEquations:
     """``H ξ = b`` over ``n`` nodes: diagonal blocks, blocks between consecutive nodes (the
-    slice chain: ``next[i]`` is block (i, i+1)) and the other off-diagonal blocks (links
+    slice chain: ``next[i]`` is block (i, i+1)), blocks of stencil terms ``k ≥ 2`` nodes
+    apart (``bands[k][i]`` is block (i, i+k)) and the other off-diagonal blocks (links
     between nodes far apart in time, one block per node pair and call)."""
 
     n: int
@@ -101,6 +106,7 @@ class NormalEquations:
     diag: F64 = field(init=False)
     next: F64 = field(init=False)
     rhs: F64 = field(init=False)
+    bands: dict[int, F64] = field(default_factory=dict, init=False)  # blocks (i, i+k), k ≥ 2
     _lo: list[I64] = field(default_factory=list, init=False)
     _hi: list[I64] = field(default_factory=list, init=False)
     _off: list[F64] = field(default_factory=list, init=False)
@@ -191,6 +197,24 @@ class NormalEquations:
         self._hi.append(uniq % self.n)
         self._off.append(_symmetric(np.asarray(gather @ np.concatenate(far_blocks))))
 
+    def add_stencil_terms(self, first: I64, J: F64, r: F64, w: F64) -> None:
+        """Scalar terms ``w (r + Σ_j J_j ξ_{first+j})²`` over runs of consecutive nodes
+        (a finite-difference prior): ``J`` (K, m, 6) per term and slot, ``r`` and ``w`` (K,)."""
+        m = J.shape[1]
+        for u in range(m):
+            g = (w * r)[:, None] * J[:, u]
+            _accumulate(self.rhs, first + u, -g)
+            for v in range(u, m):
+                block = w[:, None, None] * J[:, u, :, None] * J[:, v, None, :]
+                k = v - u
+                if k == 0:
+                    _accumulate(self.diag, first + u, block)
+                elif k == 1:
+                    _accumulate(self.next, first + u, block)
+                else:
+                    band = self.bands.setdefault(k, np.zeros((self.n - k, 6, 6)))
+                    _accumulate(band, first + u, block)
+
     def add_unary(self, node: I64, info: F64, grad: F64) -> None:
         """Terms ``(r + J ξ_node)`` (a fixed partner, e.g. the ground plane or a prior)."""
         _accumulate(self.diag, node, info)
@@ -201,6 +225,10 @@ class NormalEquations:
         lo = np.concatenate([*self._lo, np.zeros(0, np.int64)])
         hi = np.concatenate([*self._hi, np.zeros(0, np.int64)])
         off = np.concatenate([*self._off, np.zeros((0, 6, 6))])
+        for k, band in self.bands.items():
+            lo = np.concatenate([lo, np.arange(self.n - k)])
+            hi = np.concatenate([hi, np.arange(k, self.n)])
+            off = np.concatenate([off, band])
         chain = np.arange(len(self.next))
         rows = np.concatenate([np.arange(self.n), chain, chain + 1, lo, hi])
         cols = np.concatenate([np.arange(self.n), chain + 1, chain, hi, lo])
@@ -221,10 +249,12 @@ class NormalEquations:
 
     def _band(self) -> F64:
         """Upper banded storage (12, 6n) of the block-tridiagonal part: the diagonal blocks and
-        every block between consecutive chain nodes. Dropping the other off-diagonal blocks of a
-        link ``[[M, −M], [−M, M]]`` leaves ``diag(M, M)``, and of a blended term between slices far
-        apart its two sides' principal blocks, so the band is positive definite too."""
-        u = 11
+        every block between consecutive chain nodes, and the stencil terms' blocks (``bands``,
+        kept whole). Dropping the other off-diagonal blocks of a link ``[[M, −M], [−M, M]]``
+        leaves ``diag(M, M)``, and of a blended term between slices far apart its two sides'
+        principal blocks, so the band is positive definite too."""
+        width = 1 + max(self.bands, default=1)  # blocks per band row
+        u = 6 * width - 1
         ab = np.zeros((u + 1, 6 * self.n))
         for i, j in zip(*_IU, strict=True):
             ab[u + i - j, 6 * np.arange(self.n) + j] = self.diag[:, i, j]
@@ -234,6 +264,10 @@ class NormalEquations:
         for row in range(6):
             for col in range(6):
                 ab[u - (6 + col - row), 6 * np.arange(1, self.n) + col] = blocks[:, row, col]
+        for k, band in self.bands.items():
+            for row in range(6):
+                for col in range(6):
+                    ab[u - (6 * k + col - row), 6 * np.arange(k, self.n) + col] = band[:, row, col]
         return ab
 
     def solve(self, method: str = "pcg", *, rtol: float = 1e-6, maxiter: int = 1000) -> F64:

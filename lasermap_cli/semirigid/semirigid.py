@@ -10,9 +10,11 @@ scanning platforms", Remote Sensing 5(11), 2013. Two steps:
    at least ``min_separation`` apart (the target on a flat patch of its own pass), terms between
    consecutive slices that keep their original relative motion (a random walk of the
    correction, σ·√Δt about the rig, σ per axis: tight in x, y, yaw, which the planar SLAM got
-   right, loose in z, roll, pitch, which the gait moves), a weak prior holding each rig position
-   near the input trajectory, and a horizontal floor plane (an extra node whose height is free)
-   that every slice links to. Block-tridiagonal plus links, solved by preconditioned conjugate
+   right, loose in z, roll, pitch, which the gait moves), for a walking carrier an oscillator
+   prior at the gait's frequencies on the tilt and height (`gait`: the sway and nod carry on
+   where the scan line cannot see them), a weak prior holding each rig position near the input
+   trajectory, and a horizontal floor plane (an extra node whose height is free) that every
+   slice links to. Block-tridiagonal plus links, solved by preconditioned conjugate
    gradients (`linear`), re-paired in an outer loop until the steps become negligible or the
    pair RMS stops falling.
 
@@ -32,13 +34,14 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from lasermap_cli.errors import StageError
 from lasermap_cli.semirigid.consistent import lum_links
+from lasermap_cli.semirigid.gait import add_gait_terms, estimate_step_frequency
 from lasermap_cli.semirigid.ground import estimate_floor_height, floor_candidates
 from lasermap_cli.semirigid.linear import Blend, NormalEquations, point_jacobians
 from lasermap_cli.semirigid.pairs import (
@@ -138,6 +141,7 @@ class RefineResult:
     points_sections: int = 0
     points_semirigid: int = 0
     converged: bool = False
+    gait_step_hz: float | None = None
 
 
 def _max_step(xi: F64) -> tuple[float, float]:
@@ -256,7 +260,7 @@ def refine_trajectory(
     smooth_horizontal: float = 0.01,
     smooth_vertical: float = 0.03,
     smooth_yaw_deg: float = 0.3,
-    smooth_tilt_deg: float = 1.0,
+    smooth_tilt_deg: float = 3.0,
     normal_neighbours: int = 10,
     min_planarity: float = 0.7,
     robust_kernel: RobustKernel = "cauchy",
@@ -267,6 +271,9 @@ def refine_trajectory(
     ground_below: float = 0.5,
     floor_height: float | None = None,
     prior_translation: float = 0.05,
+    gait_step_hz: float | Literal["auto"] | None = "auto",
+    gait_tilt_sigma_deg: float = 30.0,
+    gait_height_sigma: float = 0.3,
     tolerance_m: float = 2e-4,
     tolerance_deg: float = 0.005,
     rms_tolerance: float = 0.03,
@@ -292,6 +299,8 @@ def refine_trajectory(
         raise StageError("refinement needs points; the slices are empty")
     if np.any(np.diff(node_times) <= 0):
         raise StageError("slice times are not strictly increasing")
+    if not (gait_step_hz is None or isinstance(gait_step_hz, str) or gait_step_hz > 0):
+        raise StageError(f"the gait's step frequency must be positive, not {gait_step_hz}")
     node_of_point = np.asarray(node_of_point, np.int64)
     centre = poses[:, :3, 3].mean(axis=0)
     R0 = poses[:, :3, :3].copy()
@@ -350,13 +359,19 @@ def refine_trajectory(
         if floor_z is not None:
             gauge = (0, 1, 5)  # the floor levels the cloud; z is held by the position prior
     ground_sec = floor_z is not None
+    step_hz = (
+        estimate_step_frequency(node_times, R0, t0)
+        if isinstance(gait_step_hz, str)
+        else gait_step_hz
+    )
     logger.info(
-        "refine: %d slices, %d points (%d for sections, %d semi-rigid), floor %s",
+        "refine: %d slices, %d points (%d for sections, %d semi-rigid), floor %s, gait %s",
         n_nodes,
         len(points_base),
         len(sel_sec),
         len(sel_sr),
         "off" if floor_z is None else f"{floor_z + centre[2]:.3f} m",
+        "off" if step_hz is None else f"{step_hz:.2f} steps/s",
     )
 
     reps = section_representatives(n_nodes, section_every)
@@ -498,6 +513,18 @@ def refine_trajectory(
             gw = robust_weights(rz, scale, robust_kernel, robust_c) / scale**2
             _ground_terms(eq, Blend(lo_sr[g], alpha_sr[g]), world[g], floor_z, gw)
         _chain(eq, R, t, t0[:-1], dt_nodes, smooth)
+        if step_hz is not None:
+            add_gait_terms(
+                eq,
+                R,
+                t,
+                R0,
+                t0,
+                node_times,
+                step_hz,
+                sigma_tilt=np.radians(gait_tilt_sigma_deg),
+                sigma_height=gait_height_sigma,
+            )
         if prior_translation > 0:
             _position_prior(eq, R, t, t0, prior_translation)
         _gauge(eq, gauge)
@@ -539,4 +566,5 @@ def refine_trajectory(
         points_sections=len(sel_sec),
         points_semirigid=len(sel_sr),
         converged=converged,
+        gait_step_hz=step_hz,
     )

@@ -7,8 +7,7 @@ only (points within 0.3 m of it; the people walking by are farther). Poses are c
 gt frame after the SE(3) Umeyama alignment `lasermap evaluate` makes (`Problem.in_world`).
 
 The issue's targets are asserted as written: ≤ 1 cm RMS to the surfaces, ATE ≤ 2 cm and a 3×
-lower RMS in ``test_issue_targets``; rotation RMSE ≤ 0.3° in ``test_issue_rotation_target``,
-marked xfail with the figures measured on this survey until the refinement reaches it.
+lower RMS in ``test_issue_targets``; rotation RMSE ≤ 0.3° in ``test_issue_rotation_target``.
 """
 
 from __future__ import annotations
@@ -85,17 +84,12 @@ def test_issue_targets(sample_problem: Problem, refined: RefineResult) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="rotation RMSE 1.48 → 0.82° (target ≤ 0.3°), the error in roll and pitch at the "
-    "gait's frequencies: a vertical scan line cannot see a turn about its own azimuth, and "
-    "the cloud fixes the tilt to no better than ≈0.4° per slice (measured: started from the "
-    "gt poses, the refinement ends at 0.25° with the default tilt smoothing, 0.43° with it 3× "
-    "looser; from the planar start, looser or tighter smoothing is worse)",
-    strict=False,
-)
 def test_issue_rotation_target(sample_problem: Problem, refined: RefineResult) -> None:
+    """The issue's rotation RMSE (the gait prior carries the sway and nod where the scan
+    line cannot see them; 0.82° without it) and the step frequency it found (1.9 Hz)."""
     _, rot = sample_problem.ate(refined.poses)
     assert rot <= 0.3
+    assert refined.gait_step_hz == pytest.approx(1.9, abs=0.05)
 
 
 @pytest.mark.slow

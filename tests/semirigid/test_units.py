@@ -228,6 +228,21 @@ def test_refine_rejects_bad_input() -> None:
             np.zeros(2),
             np.repeat(np.eye(4)[None], 2, 0),
         )
+    with pytest.raises(StageError, match="step frequency"):
+        refine_trajectory(
+            np.zeros((3, 3)),
+            np.zeros(3),
+            np.array([0, 0, 1]),
+            np.array([0.0, 1.0]),
+            np.repeat(np.eye(4)[None], 2, 0),
+            gait_step_hz=0.0,
+        )
+
+
+@pytest.mark.parametrize("value", [-1, 0, 7.5, "fast"])
+def test_config_rejects_a_bad_step_frequency(value: object) -> None:
+    with pytest.raises(ValueError, match="steps per second"):
+        RefineConfig(gait_step_hz=value)
 
 
 def test_yaml_defaults_match_the_model() -> None:
