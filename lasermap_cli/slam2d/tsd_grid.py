@@ -248,8 +248,13 @@ def integrate_scan(
     # polar angle measured from the first beam, in [0, 2π): fractional beam index
     phi = np.mod(np.arctan2(wy, wx) - (yaw + angle_min), 2 * math.pi) * (1.0 / angle_increment)
     beam = np.rint(phi).astype(np.int64)
-    beam[beam >= n] = 0
-    ok = valid[beam] & (beam < n)
+    # half a beam before the first one rounds to a full turn: that is beam 0; the cells beyond
+    # the last beam (outside a field of view under 360°) are not in view
+    turn = round(2 * math.pi / angle_increment)
+    beam[beam >= turn] -= turn
+    in_view = beam < n
+    beam[~in_view] = 0
+    ok = valid[beam] & in_view
     r_cell = ranges[beam]
     lo = np.minimum(np.floor(phi).astype(np.int64), n - 2)
     lo = np.maximum(lo, 0)

@@ -58,6 +58,22 @@ def test_integration_touches_only_cells_near_the_returns_and_raycast_finds_the_w
     assert np.median(np.abs(rh[ok] - r[ok])) < 0.005
 
 
+def test_integration_leaves_the_cells_outside_the_field_of_view_alone() -> None:
+    """A 270° profiler sees nothing in the 90° behind it: no cell there changes (cells beyond
+    the last beam once took the first beam's range)."""
+    pose = np.array([6.0, 1.5, 0.3])
+    grid = _grid_from(pose, scans=1)
+    rows, cols = np.nonzero(grid.weight > 0)
+    c = grid.cell_size
+    dx = (cols + grid.gx0 + 0.5) * c - pose[0]
+    dy = (rows + grid.gy0 + 0.5) * c - pose[1]
+    bearing = np.angle(np.exp(1j * (np.arctan2(dy, dx) - pose[2])))
+    far = np.hypot(dx, dy) > 0.5
+    margin = (FOV / (BEAMS - 1)) / 2 + c / np.hypot(dx, dy)  # half a beam, one cell
+    assert far.sum() > 100
+    assert np.all(np.abs(bearing[far]) <= FOV / 2 + margin[far])
+
+
 def test_grid_grows_in_tiles_and_keeps_its_content() -> None:
     grid = _grid_from(np.array([6.0, 1.5, 0.3]), scans=1)
     before = float(np.nansum(grid.sdf)), float(grid.weight.sum())
