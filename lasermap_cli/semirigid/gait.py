@@ -25,6 +25,8 @@ wobble and the sideways sway at the stride frequency (`estimate_step_frequency`)
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter1d
@@ -32,7 +34,7 @@ from scipy.spatial.transform import Rotation
 
 from lasermap_cli.semirigid.linear import NormalEquations
 
-__all__ = ["add_gait_terms", "estimate_step_frequency"]
+__all__ = ["GaitPrior", "estimate_step_frequency", "gait_strength"]
 
 F64 = NDArray[np.float64]
 
@@ -102,72 +104,11 @@ def estimate_step_frequency(
     return 2.0 * stride
 
 
-def _stencil_rows(node_times: F64, h: float, omega: float) -> tuple[NDArray[np.int64], F64]:
-    """First nodes of the four-node stencils that span no gap, and the coefficients of
-    ``D³ + ω²D`` over them."""
+def _stencil_starts(node_times: F64, h: float) -> NDArray[np.int64]:
+    """First nodes of the four-node stencils that span no gap between slices."""
     gaps = np.diff(node_times) > _MAX_GAP * h
     spans_gap = np.convolve(gaps.astype(np.int64), np.ones(3, np.int64), mode="valid") > 0
-    first = np.flatnonzero(~spans_gap).astype(np.int64)
-    return first, _D3 / h**3 + omega**2 * _D1 / h
-
-
-def add_gait_terms(
-    eq: NormalEquations,
-    R: F64,
-    t: F64,
-    R0: F64,
-    t0: F64,
-    node_times: F64,
-    step_hz: float,
-    *,
-    sigma_tilt: float,
-    sigma_height: float,
-) -> None:
-    """Add the gait prior on the corrections ``C_i = (R_i, t_i)`` of the nodes at ``node_times``
-    (the input poses ``R0``, ``t0``; the centred map frame of `refine_trajectory`).
-
-    Channels, each the residual of ``D(D² + ω²)s`` weighted ``h/σ²`` (h the slice spacing):
-    the correction's rotation about the rig's horizontal forward axis (roll, ω of the stride)
-    and about its left axis (pitch, ω of the step), both over the gait strength
-    (`gait_strength`, at least 0.1) and with ``σ = sigma_tilt`` rad/s^2.5, and the rig's height
-    (ω of the step, ``σ = sigma_height`` m/s^2.5)."""
-    n = len(node_times)
-    if n < 4:
-        return
-    h = float(np.median(np.diff(node_times)))
-    theta = Rotation.from_matrix(R).as_rotvec()
-    yaw = np.arctan2(R0[:, 1, 0], R0[:, 0, 0])
-    zero = np.zeros(n)
-    forward = np.column_stack([np.cos(yaw), np.sin(yaw), zero])
-    left = np.column_stack([-np.sin(yaw), np.cos(yaw), zero])
-    rig = np.einsum("nij,nj->ni", R, t0) + t
-    # d(height of the rig)/dξ = (e_z, p × e_z): δp = δt + ω × p
-    height_row = np.column_stack([zero, zero, np.ones(n), rig[:, 1], -rig[:, 0], zero])
-    strength = np.maximum(gait_strength(node_times, t0), _MIN_STRENGTH)
-    stride, step = np.pi * step_hz, 2.0 * np.pi * step_hz
-    channels = (  # the value, its Jacobian row, ω, σ, what the value is divided by
-        (
-            np.einsum("ni,ni->n", forward, theta),
-            _rotation_row(forward),
-            stride,
-            sigma_tilt,
-            strength,
-        ),
-        (np.einsum("ni,ni->n", left, theta), _rotation_row(left), step, sigma_tilt, strength),
-        ((rig - t0)[:, 2], height_row, step, sigma_height, np.ones(n)),
-    )
-    for value, row, omega, sigma, divisor in channels:
-        first, c = _stencil_rows(node_times, h, omega)
-        slots = first[:, None] + np.arange(len(c))
-        scaled = c[None, :] / divisor[slots]  # (K, 4): each slot's coefficient
-        residual = np.einsum("kj,kj->k", scaled, value[slots])
-        J = scaled[:, :, None] * row[slots]
-        eq.add_stencil_terms(first, J, residual, np.full(len(first), h / sigma**2))
-
-
-def _rotation_row(axis: F64) -> F64:
-    """Jacobian rows (N, 6) of a correction's rotation about ``axis`` (N, 3) in its twist."""
-    return np.concatenate([np.zeros_like(axis), axis], axis=1)
+    return np.flatnonzero(~spans_gap).astype(np.int64)
 
 
 def gait_strength(node_times: F64, t0: F64) -> F64:
@@ -181,3 +122,87 @@ def gait_strength(node_times: F64, t0: F64) -> F64:
     if cruise <= 0:
         return np.zeros(len(node_times))
     return np.interp(node_times, grid, speed / cruise)
+
+
+@dataclass(frozen=True)
+class GaitPrior:
+    """The gait prior over the slices of one input trajectory (`GaitPrior.build`), added to
+    each outer iteration's normal equations by `add_terms`."""
+
+    step_hz: float
+    spacing: float  # h, the median slice spacing, s
+    t0: F64  # (N, 3) input rig positions (the centred map frame of `refine_trajectory`)
+    forward: F64  # (N, 3) the rig's horizontal forward axis in the map
+    left: F64  # (N, 3) its horizontal left axis
+    strength: F64  # (N,) the gait strength, at least `_MIN_STRENGTH`
+    first: NDArray[np.int64]  # first nodes of the stencils
+    sigma_tilt: float  # rad/s^2.5
+    sigma_height: float  # m/s^2.5
+
+    @classmethod
+    def build(
+        cls,
+        node_times: F64,
+        R0: F64,
+        t0: F64,
+        step_hz: float,
+        *,
+        sigma_tilt: float,
+        sigma_height: float,
+    ) -> GaitPrior:
+        """The prior for the input poses ``R0`` (N, 3, 3), ``t0`` (N, 3) at ``node_times``."""
+        h = float(np.median(np.diff(node_times))) if len(node_times) > 1 else 1.0
+        yaw = np.arctan2(R0[:, 1, 0], R0[:, 0, 0])
+        zero = np.zeros(len(yaw))
+        first = _stencil_starts(node_times, h) if len(node_times) >= 4 else np.zeros(0, np.int64)
+        return cls(
+            step_hz=float(step_hz),
+            spacing=h,
+            t0=t0,
+            forward=np.column_stack([np.cos(yaw), np.sin(yaw), zero]),
+            left=np.column_stack([-np.sin(yaw), np.cos(yaw), zero]),
+            strength=np.maximum(gait_strength(node_times, t0), _MIN_STRENGTH),
+            first=first,
+            sigma_tilt=sigma_tilt,
+            sigma_height=sigma_height,
+        )
+
+    def add_terms(self, eq: NormalEquations, R: F64, t: F64) -> None:
+        """Add the prior on the current corrections ``C_i = (R_i, t_i)``.
+
+        Channels, each the residual of ``D(D² + ω²)s`` weighted ``h/σ²``: the correction's
+        rotation about the rig's forward axis (roll, ω of the stride) and about its left axis
+        (pitch, ω of the step), both over the gait strength and with ``σ = sigma_tilt``, and
+        the rig's height (ω of the step, ``σ = sigma_height``)."""
+        if len(self.first) == 0:
+            return
+        h = self.spacing
+        theta = Rotation.from_matrix(R).as_rotvec()
+        rig = np.einsum("nij,nj->ni", R, self.t0) + t
+        # d(height of the rig)/dξ = (e_z, p × e_z): δp = δt + ω × p
+        zero = np.zeros(len(rig))
+        height_row = np.column_stack([zero, zero, zero + 1.0, rig[:, 1], -rig[:, 0], zero])
+        stride, step = np.pi * self.step_hz, 2.0 * np.pi * self.step_hz
+        tilt, height = self.sigma_tilt, self.sigma_height
+        channels = (  # the value, its Jacobian row, ω, σ, what the value is divided by
+            (_along(self.forward, theta), _rotation_row(self.forward), stride, tilt, self.strength),
+            (_along(self.left, theta), _rotation_row(self.left), step, tilt, self.strength),
+            ((rig - self.t0)[:, 2], height_row, step, height, zero + 1.0),
+        )
+        slots = self.first[:, None] + np.arange(len(_D3))
+        for value, row, omega, sigma, divisor in channels:
+            c = _D3 / h**3 + omega**2 * _D1 / h
+            scaled = c[None, :] / divisor[slots]  # (K, 4): each slot's coefficient
+            residual = np.einsum("kj,kj->k", scaled, value[slots])
+            J = scaled[:, :, None] * row[slots]
+            eq.add_stencil_terms(self.first, J, residual, np.full(len(self.first), h / sigma**2))
+
+
+def _along(axis: F64, rotvec: F64) -> F64:
+    """The component of each rotation vector about its node's ``axis``."""
+    return np.einsum("ni,ni->n", axis, rotvec)
+
+
+def _rotation_row(axis: F64) -> F64:
+    """Jacobian rows (N, 6) of a correction's rotation about ``axis`` (N, 3) in its twist."""
+    return np.concatenate([np.zeros_like(axis), axis], axis=1)

@@ -14,8 +14,8 @@ finite differences over four slices) add blocks up to three nodes apart (``bands
 
 Solver: conjugate gradients preconditioned by the *banded Cholesky* factor
 (`scipy.linalg.cholesky_banded`, bandwidth 11, or 23 with four-node stencils) of the
-block-banded part. scipy has no sparse
-Cholesky (scikit-sparse/CHOLMOD ships only a source package needing SuiteSparse headers), and
+block-banded part. scipy has no sparse Cholesky (scikit-sparse/CHOLMOD ships only a source
+package needing SuiteSparse headers), and
 SuperLU in symmetric mode (kept as ``method="lu"``) suffers fill-in from the many links: ≈10 s per
 solve at 15k unknowns, far too slow for the 116k of the paper-sized survey, while the
 preconditioned CG needs O(n) memory and about 50 products with the block-sparse (BSR) matrix
@@ -248,9 +248,9 @@ class NormalEquations:
         return sp.bsr_matrix((blocks, cols, indptr), shape=(6 * self.n, 6 * self.n))
 
     def _band(self) -> F64:
-        """Upper banded storage (12, 6n) of the block-tridiagonal part: the diagonal blocks and
-        every block between consecutive chain nodes, and the stencil terms' blocks (``bands``,
-        kept whole). Dropping the other off-diagonal blocks of a link ``[[M, −M], [−M, M]]``
+        """Upper banded storage (6w, 6n) of the block-banded part, w blocks wide: the diagonal
+        blocks, every block between consecutive chain nodes, and the stencil terms' blocks
+        (``bands``, kept whole). Dropping the other off-diagonal blocks of a link ``[[M, −M], [−M, M]]``
         leaves ``diag(M, M)``, and of a blended term between slices far apart its two sides'
         principal blocks, so the band is positive definite too."""
         width = 1 + max(self.bands, default=1)  # blocks per band row

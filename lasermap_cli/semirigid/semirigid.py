@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 
 from lasermap_cli.errors import StageError
 from lasermap_cli.semirigid.consistent import lum_links
-from lasermap_cli.semirigid.gait import add_gait_terms, estimate_step_frequency
+from lasermap_cli.semirigid.gait import GaitPrior, estimate_step_frequency
 from lasermap_cli.semirigid.ground import estimate_floor_height, floor_candidates
 from lasermap_cli.semirigid.linear import Blend, NormalEquations, point_jacobians
 from lasermap_cli.semirigid.pairs import (
@@ -364,6 +364,18 @@ def refine_trajectory(
         if isinstance(gait_step_hz, str)
         else gait_step_hz
     )
+    gait = (
+        None
+        if step_hz is None
+        else GaitPrior.build(
+            node_times,
+            R0,
+            t0,
+            step_hz,
+            sigma_tilt=np.radians(gait_tilt_sigma_deg),
+            sigma_height=gait_height_sigma,
+        )
+    )
     logger.info(
         "refine: %d slices, %d points (%d for sections, %d semi-rigid), floor %s, gait %s",
         n_nodes,
@@ -513,18 +525,8 @@ def refine_trajectory(
             gw = robust_weights(rz, scale, robust_kernel, robust_c) / scale**2
             _ground_terms(eq, Blend(lo_sr[g], alpha_sr[g]), world[g], floor_z, gw)
         _chain(eq, R, t, t0[:-1], dt_nodes, smooth)
-        if step_hz is not None:
-            add_gait_terms(
-                eq,
-                R,
-                t,
-                R0,
-                t0,
-                node_times,
-                step_hz,
-                sigma_tilt=np.radians(gait_tilt_sigma_deg),
-                sigma_height=gait_height_sigma,
-            )
+        if gait is not None:
+            gait.add_terms(eq, R, t)
         if prior_translation > 0:
             _position_prior(eq, R, t, t0, prior_translation)
         _gauge(eq, gauge)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from lasermap_cli.semirigid.gait import add_gait_terms, estimate_step_frequency, gait_strength
+from lasermap_cli.semirigid.gait import GaitPrior, estimate_step_frequency, gait_strength
 from lasermap_cli.semirigid.linear import NormalEquations
 
 RATE = 50.0  # slices per second
@@ -57,7 +57,7 @@ def test_gait_strength_is_the_speed_over_the_cruising_speed() -> None:
 def _residual_norm(R: np.ndarray, t: np.ndarray, R0: np.ndarray, t0: np.ndarray, times) -> float:
     """‖rhs‖ of the gait terms alone: zero where the corrections are a free motion."""
     eq = NormalEquations(len(times))
-    add_gait_terms(eq, R, t, R0, t0, times, 1.8, sigma_tilt=0.5, sigma_height=0.3)
+    GaitPrior.build(times, R0, t0, 1.8, sigma_tilt=0.5, sigma_height=0.3).add_terms(eq, R, t)
     return float(np.linalg.norm(eq.rhs))
 
 
