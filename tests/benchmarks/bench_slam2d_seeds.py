@@ -5,10 +5,14 @@ slam2d does not read it), runs `run_slam2d` and reports, per seed, the translati
 and maximum and the yaw RMSE of the profiler (aligned by the first pose), before and after loop
 closure; then how many seeds meet the target (ATE ≤ 3 cm, yaw ≤ 0.5°) and the median. Seeds run
 in parallel processes (``--workers``); ``--set key=value`` changes a `Slam2dParams` default (to
-judge a change over many walks, not one). Writes tests/benchmarks/results/slam2d_seeds.json
-(with ``--set`` or another preset: a name that says so).
+judge a change over many walks, not one); ``--until T`` keeps only the first T seconds of each
+walk (the paper preset's tour reaches its long corridor at 28–31 s). Writes
+tests/benchmarks/results/slam2d_seeds.json (with ``--set``, ``--until`` or another preset: a
+name that says so).
 
-    .venv/bin/python tests/benchmarks/bench_slam2d_seeds.py [--preset sample] [--seeds 0-9] [--workers 2] [--set key=value]
+    .venv/bin/python tests/benchmarks/bench_slam2d_seeds.py [--preset sample] [--seeds 0-9] [--workers 2] [--set key=value] [--until T]
+
+The corridor of the paper survey, 10 walks: ``--preset paper --seeds 0-9 --until 45``.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from bench_slam2d import _errors, simulate_profiler  # run as a script: this fol
 RESULTS = Path(__file__).resolve().parent / "results" / "slam2d_seeds.json"
 ATE_TARGET_M = 0.03
 YAW_TARGET_DEG = 0.5
+LOST_M = 0.5  # a walk whose error ever exceeds this has lost track somewhere
 
 
 def _seeds(text: str) -> list[int]:
@@ -39,12 +44,16 @@ def _seeds(text: str) -> list[int]:
     return out
 
 
-def _one(preset: str, seed: int, overrides: dict[str, Any]) -> dict[str, Any]:
+def _one(preset: str, seed: int, overrides: dict[str, Any], until: float | None) -> dict[str, Any]:
     from lasermap_cli.slam2d import profiler_start_pose, run_slam2d
     from lasermap_cli.slam2d.slam import Slam2dParams
 
     survey, T_bp, gt = simulate_profiler(preset, seed)
     scans = survey.profiler_scans
+    if until is not None:
+        stamps = np.array([s.stamp for s in scans])
+        keep = int(np.searchsorted(stamps - stamps[0], until, side="right"))
+        scans, gt = scans[:keep], gt[:keep]
     started = time.perf_counter()
     res = run_slam2d(scans, Slam2dParams(**overrides), initial_pose=profiler_start_pose(T_bp))
     wall = time.perf_counter() - started
@@ -68,6 +77,9 @@ def main() -> None:
     parser.add_argument("--seeds", default="0-9", help="e.g. 0-9 or 0,3,11")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument(
+        "--until", type=float, default=None, help="only the first T seconds of each walk"
+    )
     args = parser.parse_args()
     seeds = _seeds(args.seeds)
     from lasermap_cli.slam2d.slam import Slam2dParams
@@ -80,17 +92,27 @@ def main() -> None:
         parser.error(f"unknown slam2d parameter(s): {', '.join(unknown)}")
     started = time.perf_counter()
     with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        runs = list(pool.map(_one, [args.preset] * len(seeds), seeds, [overrides] * len(seeds)))
+        runs = list(
+            pool.map(
+                _one,
+                [args.preset] * len(seeds),
+                seeds,
+                [overrides] * len(seeds),
+                [args.until] * len(seeds),
+            )
+        )
     ate = np.array([r["accuracy"]["ate_rmse_m"] for r in runs])
     result: dict[str, Any] = {
         "stage": "slam2d",
         "preset": args.preset,
         "seeds": seeds,
         "overrides": overrides,
+        "until_s": args.until,
         "target": {"ate_rmse_m": ATE_TARGET_M, "yaw_rmse_deg": YAW_TARGET_DEG},
         "meet_target": int(sum(r["meets_target"] for r in runs)),
         "ate_rmse_median_m": round(float(np.median(ate)), 4),
         "ate_rmse_worst_m": round(float(ate.max()), 4),
+        "lost_track": int(sum(r["accuracy"]["ate_max_m"] > LOST_M for r in runs)),
         "wall_s": round(time.perf_counter() - started, 1),
         "runs": runs,
         "machine": {
@@ -102,6 +124,7 @@ def main() -> None:
     }
     name = RESULTS.stem + ("" if args.preset == "sample" else f"_{args.preset}")
     name += "".join(f"_{k}-{v}" for k, v in overrides.items())
+    name += "" if args.until is None else f"_until-{args.until:g}s"
     out = RESULTS.with_name(f"{name}.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
