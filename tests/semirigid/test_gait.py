@@ -116,4 +116,11 @@ def test_the_banded_preconditioner_holds_the_stencils() -> None:
     lo = np.arange(n - 1, dtype=np.int64)
     eq.add_links(lo, lo + 1, np.repeat(np.eye(6)[None], n - 1, axis=0), np.zeros((n - 1, 6)))
     eq.add_unary(np.zeros(1, np.int64), np.eye(6)[None] * 1e6, np.zeros((1, 6)))
+    # the band holds the whole matrix here (chain and stencils only), in upper banded storage
+    H = eq.matrix().toarray()
+    band = eq._band()
+    u = band.shape[0] - 1
+    assert u == 23
+    for k in range(u + 1):
+        np.testing.assert_allclose(band[u - k, k:], np.diagonal(H, offset=k), atol=1e-9)
     np.testing.assert_allclose(eq.solve("pcg", rtol=1e-12), eq.solve("lu"), atol=1e-7)
