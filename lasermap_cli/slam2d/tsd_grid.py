@@ -20,6 +20,10 @@ from numpy.typing import NDArray
 __all__ = ["TsdGrid", "integrate_scan"]
 
 F64 = NDArray[np.float64]
+# the cosine of the incidence is floored here: a return beyond 60° of incidence counts with a
+# quarter of the weight and its distance along the ray is at most halved (lower floors let the
+# grazing views pull a featureless corridor's axis: tests/slam2d/test_odometry_prior.py)
+_MIN_INCIDENCE_COS = 0.5
 
 
 class TsdGrid:
@@ -178,6 +182,36 @@ def _distinct(mark: NDArray[np.int32], flat: NDArray[np.intp]) -> NDArray[np.int
     return flat[mark[flat] == order]
 
 
+def _incidence_cos(
+    x: F64,
+    y: F64,
+    linked: NDArray[np.bool_],
+    lo: NDArray[np.int64],
+    between: NDArray[np.bool_],
+    beam: NDArray[np.int64],
+    rx: F64,
+    ry: F64,
+) -> F64:
+    """|cos| of the angle between each cell's ray (unit ``rx``, ``ry``) and the normal of the
+    surface its beams span: the segment ``lo``→``lo + 1`` for cells between two linked returns,
+    else the chord of the beam's linked neighbours (1 for an isolated return), at least
+    ``_MIN_INCIDENCE_COS``. ``x``, ``y`` are the returns relative to the sensor."""
+    n = len(x)
+    dx, dy = np.diff(x), np.diff(y)
+    # per beam: the chord from its previous to its next linked neighbour (or itself)
+    prev = np.concatenate([[False], linked])
+    nxt = np.concatenate([linked, [False]])
+    i = np.arange(n)
+    a = np.where(prev, i - 1, i)
+    b = np.where(nxt, i + 1, i)
+    cx, cy = x[b] - x[a], y[b] - y[a]
+    tx = np.where(between, dx[lo], cx[beam])
+    ty = np.where(between, dy[lo], cy[beam])
+    norm = np.hypot(tx, ty)
+    cos = np.abs(tx * ry - ty * rx) / np.maximum(norm, 1e-12)
+    return np.where(norm > 0, np.maximum(cos, _MIN_INCIDENCE_COS), 1.0)
+
+
 def integrate_scan(
     grids: Sequence[TsdGrid],
     origin: F64,
@@ -188,6 +222,7 @@ def integrate_scan(
     valid: NDArray[np.bool_],
     *,
     max_segment: float = 0.5,
+    perpendicular: bool = True,
 ) -> int:
     """Fuse one scan taken at sensor position ``origin`` (2,) and heading ``yaw`` (rad) into
     ``grids`` (same cell size and truncation; e.g. the two active submaps).
@@ -195,9 +230,18 @@ def integrate_scan(
     Only the cells within the truncation radius of the measured points (and of the segments
     joining neighbouring returns less than ``max_segment`` apart) are visited, each once;
     each is back-projected into the scan (beam index from its polar angle), its projective
-    distance ``r_beam − |c − o|`` truncated to ``truncation`` and averaged in with weight 1 when it
-    lies at most ``truncation`` behind the surface (KinectFusion eq. 7–9; weights capped at
+    distance ``r_beam − |c − o|`` truncated to ``truncation`` and averaged in when it lies at
+    most ``truncation`` behind the surface (KinectFusion eq. 7–9; weights capped at
     ``max_weight`` so the map can follow change).
+
+    With ``perpendicular`` (the default) the projective distance is multiplied by the cosine of
+    the ray's incidence on the surface that the neighbouring returns span (the scan's own
+    normal, as Cartographer's TSDF inserter can), and the observation weighs cos² instead of 1.
+    Along a wall seen obliquely the projective distance overstates the distance to it by
+    1/cos, so the band behind its face thins to ``truncation``·cos and the values of the other
+    side of a thin wall, or of other views, show through it; the ray-cast model then meets
+    the wall a few centimetres off, with its normal tilted along the wall, which in a corridor
+    is the very direction that only a few returns observe.
     Returns the number of cells updated.
     """
     if not grids or not np.any(valid):
@@ -262,16 +306,35 @@ def integrate_scan(
     t = np.clip(phi - lo, 0.0, 1.0)
     r_cell = np.where(between, r_all[lo] * (1 - t) + r_all[lo + 1] * t, r_cell)
     ok |= between
-    sdf = r_cell - np.hypot(wx, wy)
+    dist = np.hypot(wx, wy)
+    sdf = r_cell - dist
+    w_obs = np.ones(len(sdf))
+    if perpendicular:
+        # the distance along the ray times the cosine of the incidence on the surface the
+        # neighbouring returns span is the distance across the surface; a grazing return places
+        # its surface poorly and counts with weight cos²
+        cos = _incidence_cos(
+            x_all - origin[0],
+            y_all - origin[1],
+            linked,
+            lo,
+            between,
+            beam,
+            wx / np.maximum(dist, 1e-9),
+            wy / np.maximum(dist, 1e-9),
+        )
+        sdf *= cos
+        w_obs = cos * cos
     ok &= sdf >= -tau
     gx, gy = gx[ok], gy[ok]
     d = np.minimum(sdf[ok], tau).astype(np.float32)
+    wo = w_obs[ok].astype(np.float32)
     for g in grids:
         flat = (gy - g.gy0) * g.shape[1] + (gx - g.gx0)
         S = g.sdf.ravel()
         W = g.weight.ravel()
         w_old = W[flat]
-        w_new = w_old + 1.0
-        S[flat] = np.where(w_old > 0, (S[flat] * w_old + d) / w_new, d)
+        w_new = w_old + wo
+        S[flat] = np.where(w_old > 0, (S[flat] * w_old + d * wo) / w_new, d)
         W[flat] = np.minimum(w_new, g.max_weight)
     return len(d)

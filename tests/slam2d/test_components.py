@@ -74,6 +74,31 @@ def test_integration_leaves_the_cells_outside_the_field_of_view_alone() -> None:
     assert np.all(np.abs(bearing[far]) <= FOV / 2 + margin[far])
 
 
+@pytest.mark.parametrize("incidence_deg", [0.0, 50.0])
+def test_integration_stores_the_distance_across_an_oblique_wall(incidence_deg: float) -> None:
+    """A wall y = 0 seen 2 m away at an incidence of 0° or 50°: 4 cm in front of it and 4 cm
+    behind, the grid holds ±4 cm (the distance along the ray would be 4 cm / cos 50° = 6.2 cm),
+    and a cell near the wall weighs cos² of the incidence."""
+    incidence = math.radians(incidence_deg)
+    origin = np.array([0.0, 2.0 * math.cos(incidence)])
+    walls = np.array([[-20.0, 0.0, 20.0, 0.0]])
+    # the sensor looks along the ray that meets the wall at the given incidence
+    yaw = -math.pi / 2 + incidence
+    angles = np.radians(np.linspace(-10.0, 10.0, 201))
+    r = cast(walls, origin, yaw + angles, 20.0)
+    grid = TsdGrid(0.01, 0.1)
+    grid.integrate(origin, yaw, float(angles[0]), float(angles[1] - angles[0]), r, np.isfinite(r))
+    hit = origin + 2.0 * np.array([math.cos(yaw), math.sin(yaw)])  # where the middle ray lands
+    probe = np.array([[hit[0], 0.04], [hit[0], -0.04]])
+    sdf, known = grid.sample(probe)
+    assert known.all()
+    assert np.allclose(sdf, [0.04, -0.04], atol=0.003), sdf
+    # the weight of the cell holding the front probe: cos² of its own ray's incidence
+    centre = (np.floor(probe[0] / grid.cell_size) + 0.5) * grid.cell_size
+    ray = (centre - origin) / np.hypot(*(centre - origin))
+    assert grid.weight_at(probe[:1])[0] == pytest.approx(ray[1] ** 2, rel=0.01)
+
+
 def test_grid_grows_in_tiles_and_keeps_its_content() -> None:
     grid = _grid_from(np.array([6.0, 1.5, 0.3]), scans=1)
     before = float(np.nansum(grid.sdf)), float(grid.weight.sum())
