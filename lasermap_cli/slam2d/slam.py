@@ -16,7 +16,8 @@ Per scan (the reference system: a TSD grid SLAM without IMU or odometry):
    axis, and ICP would follow them);
 4. check the match (overlap, inlier ratio, RMS); a failed scan is not integrated, the prediction
    is kept and the scan reported;
-5. integrate the scan into the TSD grids (`TsdGrid.integrate`).
+5. integrate the scan into the TSD grids (`integrate_scan`: the distance across the surface,
+   observations weighted by the incidence).
 
 Beyond the reference: the scans go into overlapping submaps of ``2·submap_scans`` scans (each
 scan is inserted into the two youngest; the older one is the tracking target, as in Cartographer,

@@ -1,11 +1,12 @@
 """A growable 2D grid of truncated signed distances with weights (KinectFusion-style TSD).
 
-The grid stores, per cell, the projective signed distance to the nearest surface along the
-sensor ray (metres, positive in front of the surface, truncated to ±``truncation``) and an
-integration weight; weight 0 means unknown (its signed distance is NaN, so that a lookup needs
-no second gather to know whether a cell is known). Integration follows Newcombe et al. 2011
-(KinectFusion, eq. 7–9: back-project the cell centre into the scan, ``sdf = r_beam − |c − o|``,
-weighted running average with a weight cap), restricted to the cells near the measured points.
+The grid stores, per cell, the signed distance to the nearest surface (metres, positive in
+front of the surface, truncated to ±``truncation``) and an integration weight; weight 0 means
+unknown (its signed distance is NaN, so that a lookup needs no second gather to know whether a
+cell is known). Integration follows Newcombe et al. 2011 (KinectFusion, eq. 7–9: back-project
+the cell centre into the scan, ``sdf = r_beam − |c − o|``, weighted running average with a
+weight cap), restricted to the cells near the measured points, with the projective distance
+turned into the distance across the surface and grazing views down-weighted (`integrate_scan`).
 The grid grows in whole tiles as surveys extend; cell indices stay global (``floor(x / cell)``).
 """
 
