@@ -5,7 +5,8 @@
 # --- TSD grid: the map the scans are tracked against
 cell_size: 0.05          # TSD cell size, m (2.5–5 cm)
 truncation: 0.1          # truncation radius of the signed distance, m (a few cells)
-max_weight: 50.0         # weight cap of a cell; lower forgets faster (people, doors)
+max_weight: 50.0         # weight cap of a cell; lower forgets faster (people, doors). A scan adds
+                         # cos² of its incidence on the surface (1 head-on, 0.25 from 60° on)
 model_range: 30.0        # returns and model rays beyond this range are ignored, m
 # dynamic objects: a short run of returns standing in front of the background on both sides (a
 # person) is kept out of ICP unless most of its points lie on map cells of static weight; in a
@@ -14,8 +15,9 @@ dynamic_rejection: true  # false: match every return
 blob_max_width: 0.7      # widest blob, m (distance of its end points; a person is ~0.4 m)
 blob_min_jump: 0.25      # the beams beside a blob return at least this much farther (or none), m
 blob_min_beams: 3        # fewest returns of a blob (single far returns are edges, not people)
-static_min_weight: 8.0   # a blob whose points mostly lie on cells integrated this often is static
-                         # (pillar, furniture) and matched; a walking person leaves lighter cells
+static_min_weight: 8.0   # a blob whose points mostly lie on cells of this weight (about as many
+                         # head-on scans) is static (pillar, furniture) and matched; a walking
+                         # person leaves lighter cells
 deskew: true             # undo the motion during a scan with the constant-velocity estimate
 map_normals: true        # model normals from the TSD gradient (far, sparse surfaces keep their
                          # orientation); false: from neighbouring model-scan points only
