@@ -19,7 +19,7 @@ from lasermap_cli.slam2d.icp import (
 from lasermap_cli.slam2d.posegraph import Edge, compose_pose, optimise_pose_graph, relative_pose
 from lasermap_cli.slam2d.ransac import ransac_2d
 from lasermap_cli.slam2d.raycast import raycast
-from lasermap_cli.slam2d.tsd_grid import TsdGrid
+from lasermap_cli.slam2d.tsd_grid import TsdGrid, integrate_scan
 from tests.slam2d.walls import cast, make_scans, room_walls
 
 BEAMS = 541
@@ -77,8 +77,8 @@ def test_integration_leaves_the_cells_outside_the_field_of_view_alone() -> None:
 @pytest.mark.parametrize("incidence_deg", [0.0, 50.0])
 def test_integration_stores_the_distance_across_an_oblique_wall(incidence_deg: float) -> None:
     """A wall y = 0 seen 2 m away at an incidence of 0° or 50°: 4 cm in front of it and 4 cm
-    behind, the grid holds ±4 cm (the distance along the ray would be 4 cm / cos 50° = 6.2 cm),
-    and a cell near the wall weighs cos² of the incidence."""
+    behind, the grid holds ±4 cm and a cell near the wall weighs cos² of the incidence; with
+    ``perpendicular=False`` it holds the distance along the ray (4 cm / cos 50° = 6.2 cm)."""
     incidence = math.radians(incidence_deg)
     origin = np.array([0.0, 2.0 * math.cos(incidence)])
     walls = np.array([[-20.0, 0.0, 20.0, 0.0]])
@@ -97,6 +97,21 @@ def test_integration_stores_the_distance_across_an_oblique_wall(incidence_deg: f
     centre = (np.floor(probe[0] / grid.cell_size) + 0.5) * grid.cell_size
     ray = (centre - origin) / np.hypot(*(centre - origin))
     assert grid.weight_at(probe[:1])[0] == pytest.approx(ray[1] ** 2, rel=0.01)
+    # the projective distance along the ray, as KinectFusion stores it: 1/cos as much, weight 1
+    along = TsdGrid(0.01, 0.1)
+    integrate_scan(
+        [along],
+        origin,
+        yaw,
+        float(angles[0]),
+        float(angles[1] - angles[0]),
+        r,
+        np.isfinite(r),
+        perpendicular=False,
+    )
+    sdf, _ = along.sample(probe[:1])
+    assert sdf[0] == pytest.approx(0.04 / math.cos(incidence), abs=0.004)
+    assert along.weight_at(probe[:1])[0] == 1.0
 
 
 def test_grid_grows_in_tiles_and_keeps_its_content() -> None:
