@@ -299,8 +299,12 @@ def refine_trajectory(
         raise StageError("refinement needs points; the slices are empty")
     if np.any(np.diff(node_times) <= 0):
         raise StageError("slice times are not strictly increasing")
-    if not (gait_step_hz is None or isinstance(gait_step_hz, str) or gait_step_hz > 0):
-        raise StageError(f"the gait's step frequency must be positive, not {gait_step_hz}")
+    if not (gait_step_hz is None or gait_step_hz == "auto") and not (
+        isinstance(gait_step_hz, (int, float)) and gait_step_hz > 0
+    ):
+        raise StageError(
+            f"the gait's step frequency must be positive, auto or None, not {gait_step_hz!r}"
+        )
     node_of_point = np.asarray(node_of_point, np.int64)
     centre = poses[:, :3, 3].mean(axis=0)
     R0 = poses[:, :3, :3].copy()
@@ -360,9 +364,7 @@ def refine_trajectory(
             gauge = (0, 1, 5)  # the floor levels the cloud; z is held by the position prior
     ground_sec = floor_z is not None
     step_hz = (
-        estimate_step_frequency(node_times, R0, t0)
-        if isinstance(gait_step_hz, str)
-        else gait_step_hz
+        estimate_step_frequency(node_times, R0, t0) if gait_step_hz == "auto" else gait_step_hz
     )
     gait = (
         None

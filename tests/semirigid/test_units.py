@@ -228,15 +228,16 @@ def test_refine_rejects_bad_input() -> None:
             np.zeros(2),
             np.repeat(np.eye(4)[None], 2, 0),
         )
-    with pytest.raises(StageError, match="step frequency"):
-        refine_trajectory(
-            np.zeros((3, 3)),
-            np.zeros(3),
-            np.array([0, 0, 1]),
-            np.array([0.0, 1.0]),
-            np.repeat(np.eye(4)[None], 2, 0),
-            gait_step_hz=0.0,
-        )
+    for bad in (0.0, "fast"):
+        with pytest.raises(StageError, match="step frequency"):
+            refine_trajectory(
+                np.zeros((3, 3)),
+                np.zeros(3),
+                np.array([0, 0, 1]),
+                np.array([0.0, 1.0]),
+                np.repeat(np.eye(4)[None], 2, 0),
+                gait_step_hz=bad,  # type: ignore[arg-type]
+            )
 
 
 @pytest.mark.parametrize("value", [-1, 0, 7.5, "fast"])
