@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 __all__ = ["IcpResult", "ModelScan", "icp_point_to_line", "model_scan", "weakest_direction"]
@@ -70,19 +71,28 @@ class ModelScan:
     def _nearest(self, x: F64, y: F64, window: int) -> tuple[NDArray[np.intp], F64]:
         """Padded index of the nearest model point among ±``window`` beams of the projective
         one (a padding slot when none) and the squared distance to it."""
-        n = len(self.valid)
         px, py, _, _ = self._padded
-        phi = np.arctan2(y - self.origin[1], x - self.origin[0]) - (self.yaw + self.angle_min)
-        centre = np.rint(np.mod(phi, 2 * math.pi) * (1.0 / self.angle_increment)).astype(np.intp)
-        # from beam −window − 1 down and n + window up, every candidate is padding
-        np.clip(centre, -window - 1, n + window, out=centre)
-        b = centre[:, None] + np.arange(_PAD - window, _PAD + window + 1)[None, :]
-        dx = x[:, None] - px[b]
-        dy = y[:, None] - py[b]
-        d2 = dx * dx + dy * dy
-        k = np.argmin(d2, axis=1)
-        rows = np.arange(len(x))
-        return b[rows, k], d2[rows, k]
+        slot = np.empty(len(x), np.intp)
+        d2 = np.empty(len(x))
+        _nearest_slots(
+            px,
+            py,
+            self._beam_geometry,
+            len(self.valid),
+            window,
+            np.ascontiguousarray(x, np.float64),
+            np.ascontiguousarray(y, np.float64),
+            slot,
+            d2,
+        )
+        return slot, d2
+
+    @cached_property
+    def _beam_geometry(self) -> F64:
+        """Sensor x, y, the first beam's heading and 1 / the angle increment, for the kernels."""
+        return np.array(
+            [self.origin[0], self.origin[1], self.yaw + self.angle_min, 1.0 / self.angle_increment]
+        )
 
     def associate(self, points: F64, window: int = 1) -> tuple[NDArray[np.intp], F64]:
         """Nearest model beam (among ±``window`` beams of the projective one) for each point.
@@ -99,6 +109,42 @@ class ModelScan:
     def distances(self, points: F64, window: int = 1) -> F64:
         """Euclidean distance to the nearest associated model point (inf outside the overlap)."""
         return self.associate(points, window)[1]
+
+
+@njit(cache=True, nogil=True)
+def _nearest_slot(
+    px: F64, py: F64, geometry: F64, n: int, window: int, x: float, y: float
+) -> tuple[int, float]:
+    """`ModelScan._nearest` for one point: the padded slot of the nearest model point among
+    ±``window`` beams of the projective one and the squared distance to it."""
+    phi = math.atan2(y - geometry[1], x - geometry[0]) - geometry[2]
+    centre = int(np.rint((phi % (2 * math.pi)) * geometry[3]))
+    # from beam −window − 1 down and n + window up, every candidate is padding
+    centre = min(max(centre, -window - 1), n + window)
+    best, best_d2 = -1, math.inf
+    for b in range(centre + _PAD - window, centre + _PAD + window + 1):
+        dx = x - px[b]
+        dy = y - py[b]
+        d2 = dx * dx + dy * dy
+        if d2 < best_d2:
+            best, best_d2 = b, d2
+    return best, best_d2
+
+
+@njit(cache=True, nogil=True)
+def _nearest_slots(
+    px: F64,
+    py: F64,
+    geometry: F64,
+    n: int,
+    window: int,
+    x: F64,
+    y: F64,
+    slot: NDArray[np.intp],
+    d2: F64,
+) -> None:
+    for k in range(len(x)):
+        slot[k], d2[k] = _nearest_slot(px, py, geometry, n, window, x[k], y[k])
 
 
 def _pca_normals(
@@ -259,23 +305,6 @@ def weakest_direction(H: F64) -> tuple[float, F64]:
     return value, u / np.hypot(*u)
 
 
-def _transform(pose: F64, x: F64, y: F64) -> tuple[F64, F64]:
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    return c * x - s * y + pose[0], s * x + c * y + pose[1]
-
-
-def _line_terms(
-    model: ModelScan, slot: NDArray[np.intp], x: F64, y: F64, pose: F64
-) -> tuple[F64, F64]:
-    """Point-to-line residuals of the points (x, y) against the padded model ``slot`` and their
-    Jacobian (N, 3) in (x, y, yaw about the sensor position)."""
-    px, py, pnx, pny = model._padded
-    nx, ny = pnx[slot], pny[slot]
-    e = nx * (x - px[slot]) + ny * (y - py[slot])
-    J = np.stack([nx, ny, ny * (x - pose[0]) - nx * (y - pose[1])], axis=1)
-    return e, J
-
-
 def _weak_axis_vote(
     pose: F64, e: F64, J: F64, used: NDArray[np.bool_], *, search: float
 ) -> F64 | None:
@@ -326,12 +355,9 @@ class _Objective:
         than 3). The step is a rotation about the current sensor position plus a translation:
         additive in (x, y, yaw), because the Jacobian's rotation column uses the arm from the
         sensor."""
-        qx, qy = _transform(pose, self.sx, self.sy)
-        slot, d2 = self.model._nearest(qx, qy, 1)
-        ok = np.sqrt(d2) < gate
-        if np.count_nonzero(ok) < 3:
+        _, _, e, J = self.at(pose, gate)
+        if len(e) < 3:
             return None
-        e, J = _line_terms(self.model, slot[ok], qx[ok], qy[ok], pose)
         ae = np.abs(e)
         w = np.where(ae <= self.huber, 1.0, self.huber / np.maximum(ae, 1e-12))
         dp = pose - self.pred
@@ -354,12 +380,70 @@ class _Objective:
     def at(self, pose: F64, gate: float) -> tuple[int, F64, F64, F64]:
         """At ``pose``: the overlap (points with a model correspondence) and, of the points
         within ``gate`` of the model, their distances, point-to-line residuals and Jacobians."""
-        qx, qy = _transform(pose, self.sx, self.sy)
-        slot, d2 = self.model._nearest(qx, qy, 1)
-        dist = np.sqrt(d2)
-        near = np.flatnonzero(dist < gate)
-        e, J = _line_terms(self.model, slot[near], qx[near], qy[near], pose)
-        return int(np.count_nonzero(d2 < _FAR_D2)), dist[near], e, J
+        px, py, pnx, pny = self.model._padded
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        e = np.empty(len(self.sx))
+        dist = np.empty(len(self.sx))
+        J = np.empty((len(self.sx), 3))
+        overlap, m = _gated_line_terms(
+            np.array([c, s, pose[0], pose[1]]),
+            self.sx,
+            self.sy,
+            px,
+            py,
+            pnx,
+            pny,
+            self.model._beam_geometry,
+            len(self.model.valid),
+            gate,
+            dist,
+            e,
+            J,
+        )
+        return overlap, dist[:m], e[:m], J[:m]
+
+
+@njit(cache=True, nogil=True)
+def _gated_line_terms(
+    pose: F64,
+    sx: F64,
+    sy: F64,
+    px: F64,
+    py: F64,
+    pnx: F64,
+    pny: F64,
+    geometry: F64,
+    n: int,
+    gate: float,
+    dist: F64,
+    e: F64,
+    J: F64,
+) -> tuple[int, int]:
+    """Scene points (``sx``, ``sy``, sensor frame) moved by ``pose`` = (cos, sin, x, y) and
+    associated with the padded model (`ModelScan._nearest`, ±1 beam): of those within ``gate``
+    of their model point, in order, the distance, the point-to-line residual and its Jacobian
+    in (x, y, yaw about the sensor position) go to the first rows of ``dist``, ``e``, ``J``.
+    Returns the overlap (points with a model point) and how many rows were written."""
+    c, s, x0, y0 = pose[0], pose[1], pose[2], pose[3]
+    overlap = 0
+    m = 0
+    for k in range(len(sx)):
+        x = c * sx[k] - s * sy[k] + x0
+        y = s * sx[k] + c * sy[k] + y0
+        b, d2 = _nearest_slot(px, py, geometry, n, 1, x, y)
+        if d2 < _FAR_D2:
+            overlap += 1
+        d = math.sqrt(d2)
+        if not d < gate:
+            continue
+        nx, ny = pnx[b], pny[b]
+        dist[m] = d
+        e[m] = nx * (x - px[b]) + ny * (y - py[b])
+        J[m, 0] = nx
+        J[m, 1] = ny
+        J[m, 2] = ny * (x - x0) - nx * (y - y0)
+        m += 1
+    return overlap, m
 
 
 def icp_point_to_line(

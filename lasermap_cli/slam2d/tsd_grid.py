@@ -16,6 +16,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 __all__ = ["TsdGrid", "integrate_scan"]
@@ -48,7 +49,9 @@ class TsdGrid:
         self.gy0 = 0  # global cell index of row 0
         self.sdf = np.zeros((0, 0), np.float32)
         self.weight = np.zeros((0, 0), np.float32)
-        self.mark = np.zeros((0, 0), np.int32)  # scratch for visiting each cell once
+        # scratch for visiting each cell once: the number of the integration that last visited it
+        self.mark = np.zeros((0, 0), np.int32)
+        self.visits = 0
         k = math.ceil(self.truncation / self.cell_size)
         oy, ox = np.mgrid[-k : k + 1, -k : k + 1]
         disc = ox**2 + oy**2 <= (k + 0.5) ** 2
@@ -112,52 +115,33 @@ class TsdGrid:
         """Bilinear signed distance (metres) at (N, 2) points; valid where all 4 cells are known."""
         rows, cols = self.shape
         n = len(xy)
-        if rows < 2 or cols < 2 or n == 0:
-            return np.zeros(n), np.zeros(n, bool)
-        inv = 1.0 / self.cell_size
-        u = xy[:, 0] * inv - 0.5 - self.gx0
-        v = xy[:, 1] * inv - 0.5 - self.gy0
-        i = np.floor(u)
-        j = np.floor(v)
-        fu = u - i
-        fv = v - j
-        # as unsigned integers, negative (and NaN) cell indices are out of range too
-        ii = i.astype(np.intp)
-        jj = j.astype(np.intp)
-        inside = (ii.view(np.uintp) < cols - 1) & (jj.view(np.uintp) < rows - 1)
-        idx = np.where(inside, jj * cols + ii, 0)
-        sdf = self.sdf.ravel()
-        # unknown cells hold NaN: the interpolated value is finite only where all 4 are known
-        gu = 1 - fu
-        value = (sdf[idx] * gu + sdf[idx + 1] * fu) * (1 - fv) + (
-            sdf[idx + cols] * gu + sdf[idx + cols + 1] * fu
-        ) * fv
-        ok = inside & np.isfinite(value)
-        return np.where(ok, value, 0.0), ok
+        value = np.zeros(n)
+        ok = np.zeros(n, bool)
+        if rows >= 2 and cols >= 2 and n:
+            xy = np.ascontiguousarray(xy, np.float64)
+            _bilinear(self.sdf, 1.0 / self.cell_size, self.gx0, self.gy0, xy, value, ok)
+        return value, ok
 
     def weight_at(self, xy: F64) -> F64:
         """Integration weight of the cell containing each of the (N, 2) points (0 outside).
         That cell is one of the 4 `sample` interpolates: where its weight is 0, `sample` is not
         valid (one lookup instead of four rules a point out)."""
-        rows, cols = self.shape
-        if rows == 0 or cols == 0 or len(xy) == 0:
-            return np.zeros(len(xy))
-        inv = 1.0 / self.cell_size
-        i = np.floor(xy[:, 0] * inv).astype(np.intp) - self.gx0
-        j = np.floor(xy[:, 1] * inv).astype(np.intp) - self.gy0
-        inside = (i >= 0) & (j >= 0) & (i < cols) & (j < rows)
-        weight = self.weight.ravel()[np.where(inside, j * cols + i, 0)]
-        return np.where(inside, weight, 0.0).astype(np.float64)
+        out = np.zeros(len(xy))
+        if self.weight.size and len(xy):
+            xy = np.ascontiguousarray(xy, np.float64)
+            _weights(self.weight, 1.0 / self.cell_size, self.gx0, self.gy0, xy, out)
+        return out
 
     def gradient(self, xy: F64) -> tuple[F64, NDArray[np.bool_]]:
         """(N, 2) gradient of the signed distance (central differences, one cell apart)."""
-        h = self.cell_size
-        n = len(xy)
-        offsets = np.array([[h, 0.0], [-h, 0.0], [0.0, h], [0.0, -h]])
-        s, known = self.sample((xy[None, :, :] + offsets[:, None, :]).reshape(-1, 2))
-        s = s.reshape(4, n)
-        ok: NDArray[np.bool_] = np.all(known.reshape(4, n), axis=0)
-        grad = np.column_stack([(s[0] - s[1]) / (2 * h), (s[2] - s[3]) / (2 * h)])
+        grad = np.zeros((len(xy), 2))
+        ok = np.zeros(len(xy), bool)
+        rows, cols = self.shape
+        if rows >= 2 and cols >= 2 and len(xy):
+            xy = np.ascontiguousarray(xy, np.float64)
+            _gradients(
+                self.sdf, 1.0 / self.cell_size, self.cell_size, self.gx0, self.gy0, xy, grad, ok
+            )
         return grad, ok
 
     # ----------------------------------------------------------------- update
@@ -174,43 +158,90 @@ class TsdGrid:
         return integrate_scan([self], origin, yaw, angle_min, angle_increment, ranges, valid)
 
 
-def _distinct(mark: NDArray[np.int32], flat: NDArray[np.intp]) -> NDArray[np.intp]:
-    """``flat`` cell indices without repeats, in their order, using ``mark`` (the grid's scratch
-    array, flattened) instead of a sort: every entry writes its position into its cell, and
-    the one entry per cell that reads its own position back is kept."""
-    order = np.arange(len(flat), dtype=np.int32)
-    mark[flat] = order
-    return flat[mark[flat] == order]
+@njit(cache=True, nogil=True)
+def bilinear_at(
+    sdf: NDArray[np.float32], inv_cell: float, gx0: int, gy0: int, x: float, y: float
+) -> tuple[float, bool]:
+    """`TsdGrid.sample` at one point (compiled): the signed distance and whether the 4 cells
+    around the point lie in the grid and are known (unknown cells hold NaN)."""
+    rows, cols = sdf.shape
+    u = x * inv_cell - 0.5 - gx0
+    v = y * inv_cell - 0.5 - gy0
+    if not (u >= 0.0 and v >= 0.0 and u < cols - 1 and v < rows - 1):  # NaN too
+        return 0.0, False
+    i = math.floor(u)
+    j = math.floor(v)
+    fu = u - i
+    fv = v - j
+    gu = 1 - fu
+    s = (sdf[j, i] * gu + sdf[j, i + 1] * fu) * (1 - fv) + (
+        sdf[j + 1, i] * gu + sdf[j + 1, i + 1] * fu
+    ) * fv
+    if math.isfinite(s):
+        return s, True
+    return 0.0, False
 
 
-def _incidence_cos(
-    x: F64,
-    y: F64,
-    linked: NDArray[np.bool_],
-    lo: NDArray[np.int64],
-    between: NDArray[np.bool_],
-    beam: NDArray[np.int64],
-    rx: F64,
-    ry: F64,
-) -> F64:
-    """|cos| of the angle between each cell's ray (unit ``rx``, ``ry``) and the normal of the
-    surface its beams span: the segment ``lo``→``lo + 1`` for cells between two linked returns,
-    else the chord of the beam's linked neighbours (1 for an isolated return), at least
-    ``_MIN_INCIDENCE_COS``. ``x``, ``y`` are the returns relative to the sensor."""
-    n = len(x)
-    dx, dy = np.diff(x), np.diff(y)
-    # per beam: the chord from its previous to its next linked neighbour (or itself)
-    prev = np.concatenate([[False], linked])
-    nxt = np.concatenate([linked, [False]])
-    i = np.arange(n)
-    a = np.where(prev, i - 1, i)
-    b = np.where(nxt, i + 1, i)
-    cx, cy = x[b] - x[a], y[b] - y[a]
-    tx = np.where(between, dx[lo], cx[beam])
-    ty = np.where(between, dy[lo], cy[beam])
-    norm = np.hypot(tx, ty)
-    cos = np.abs(tx * ry - ty * rx) / np.maximum(norm, 1e-12)
-    return np.where(norm > 0, np.maximum(cos, _MIN_INCIDENCE_COS), 1.0)
+@njit(cache=True, nogil=True)
+def weight_of_cell(
+    weight: NDArray[np.float32], inv_cell: float, gx0: int, gy0: int, x: float, y: float
+) -> float:
+    """`TsdGrid.weight_at` at one point (compiled)."""
+    rows, cols = weight.shape
+    u = x * inv_cell
+    v = y * inv_cell
+    if not (abs(u) < 1e15 and abs(v) < 1e15):  # far off, or NaN: no integer cell index
+        return 0.0
+    i = math.floor(u) - gx0
+    j = math.floor(v) - gy0
+    if i < 0 or j < 0 or i >= cols or j >= rows:
+        return 0.0
+    return float(weight[j, i])
+
+
+@njit(cache=True, nogil=True)
+def _bilinear(
+    sdf: NDArray[np.float32],
+    inv_cell: float,
+    gx0: int,
+    gy0: int,
+    xy: F64,
+    value: F64,
+    ok: NDArray[np.bool_],
+) -> None:
+    for k in range(len(xy)):
+        value[k], ok[k] = bilinear_at(sdf, inv_cell, gx0, gy0, xy[k, 0], xy[k, 1])
+
+
+@njit(cache=True, nogil=True)
+def _weights(
+    weight: NDArray[np.float32], inv_cell: float, gx0: int, gy0: int, xy: F64, out: F64
+) -> None:
+    for k in range(len(xy)):
+        out[k] = weight_of_cell(weight, inv_cell, gx0, gy0, xy[k, 0], xy[k, 1])
+
+
+@njit(cache=True, nogil=True)
+def _gradients(
+    sdf: NDArray[np.float32],
+    inv_cell: float,
+    h: float,
+    gx0: int,
+    gy0: int,
+    xy: F64,
+    grad: F64,
+    ok: NDArray[np.bool_],
+) -> None:
+    for k in range(len(xy)):
+        x, y = xy[k, 0], xy[k, 1]
+        s0, k0 = bilinear_at(sdf, inv_cell, gx0, gy0, x + h, y)
+        s1, k1 = bilinear_at(sdf, inv_cell, gx0, gy0, x - h, y)
+        s2, k2 = bilinear_at(sdf, inv_cell, gx0, gy0, x, y + h)
+        s3, k3 = bilinear_at(sdf, inv_cell, gx0, gy0, x, y - h)
+        if k0 and k1 and k2 and k3:
+            grad[k, 0] = (s0 - s1) / (2 * h)
+            grad[k, 1] = (s2 - s3) / (2 * h)
+            ok[k] = True
 
 
 def integrate_scan(
@@ -248,6 +279,8 @@ def integrate_scan(
     if not grids or not np.any(valid):
         return 0
     g0 = grids[0]
+    ranges = np.ascontiguousarray(ranges, np.float64)
+    valid = np.ascontiguousarray(valid, np.bool_)
     n = len(ranges)
     c = g0.cell_size
     tau = g0.truncation
@@ -276,66 +309,163 @@ def integrate_scan(
     )
     for g in grids:
         g.ensure(*box)
-    # the cells within the disc around each point, each once: first the points' own cells,
-    # then their discs (as flat offsets: the box above keeps every disc inside the grid)
-    cols0 = g0.shape[1]
-    mark = g0.mark.ravel()
-    cell = (np.floor(py / c).astype(np.intp) - g0.gy0) * cols0 + (
-        np.floor(px / c).astype(np.intp) - g0.gx0
-    )
+    # the cells within the disc around each point, each once (the box above keeps every disc
+    # inside the grid)
+    g0.visits += 1
     oy, ox = g0._offsets
-    flat0 = _distinct(mark, (_distinct(mark, cell)[:, None] + (oy * cols0 + ox)).ravel())
-    gy, gx = np.divmod(flat0, cols0)
-    gx += g0.gx0
-    gy += g0.gy0
-    wx = (gx + 0.5) * c - origin[0]
-    wy = (gy + 0.5) * c - origin[1]
-    # polar angle measured from the first beam, in [0, 2π): fractional beam index
-    phi = np.mod(np.arctan2(wy, wx) - (yaw + angle_min), 2 * math.pi) * (1.0 / angle_increment)
-    beam = np.rint(phi).astype(np.int64)
-    # half a beam before the first one rounds to a full turn: that is beam 0; the cells beyond
-    # the last beam (outside a field of view under 360°) are not in view
-    turn = round(2 * math.pi / angle_increment)
-    beam[beam >= turn] -= turn
-    in_view = beam < n
-    beam[~in_view] = 0
-    ok = valid[beam] & in_view
-    r_cell = ranges[beam]
-    lo = np.minimum(np.floor(phi).astype(np.int64), n - 2)
-    lo = np.maximum(lo, 0)
-    between = linked[lo] & (phi >= lo) & (phi <= lo + 1)
-    t = np.clip(phi - lo, 0.0, 1.0)
-    r_cell = np.where(between, r_all[lo] * (1 - t) + r_all[lo + 1] * t, r_cell)
-    ok |= between
-    dist = np.hypot(wx, wy)
-    sdf = r_cell - dist
-    w_obs = np.ones(len(sdf))
-    if perpendicular:
-        # the distance along the ray times the cosine of the incidence on the surface the
-        # neighbouring returns span is the distance across the surface; a grazing return places
-        # its surface poorly and counts with weight cos²
-        cos = _incidence_cos(
-            x_all - origin[0],
-            y_all - origin[1],
-            linked,
-            lo,
-            between,
-            beam,
-            wx / np.maximum(dist, 1e-9),
-            wy / np.maximum(dist, 1e-9),
-        )
-        sdf *= cos
-        w_obs = cos * cos
-    ok &= sdf >= -tau
-    gx, gy = gx[ok], gy[ok]
-    d = np.minimum(sdf[ok], tau).astype(np.float32)
-    wo = w_obs[ok].astype(np.float32)
+    size = len(px) * len(oy)
+    cell_x = np.empty(size, np.int64)
+    cell_y = np.empty(size, np.int64)
+    d = np.empty(size, np.float32)
+    wo = np.empty(size, np.float32)
+    m = _observe_cells(
+        g0.mark,
+        g0.visits,
+        g0.gx0,
+        g0.gy0,
+        c,
+        tau,
+        px,
+        py,
+        oy,
+        ox,
+        np.array([origin[0], origin[1], yaw + angle_min, 1.0 / angle_increment]),
+        round(2 * math.pi / angle_increment),
+        ranges,
+        r_all,
+        valid,
+        linked,
+        x_all - origin[0],
+        y_all - origin[1],
+        perpendicular,
+        cell_x,
+        cell_y,
+        d,
+        wo,
+    )
     for g in grids:
-        flat = (gy - g.gy0) * g.shape[1] + (gx - g.gx0)
-        S = g.sdf.ravel()
-        W = g.weight.ravel()
-        w_old = W[flat]
-        w_new = w_old + wo
-        S[flat] = np.where(w_old > 0, (S[flat] * w_old + d * wo) / w_new, d)
-        W[flat] = np.minimum(w_new, g.max_weight)
-    return len(d)
+        _fuse(g.sdf, g.weight, g.gx0, g.gy0, np.float32(g.max_weight), cell_x, cell_y, d, wo, m)
+    return m
+
+
+@njit(cache=True, nogil=True)
+def _observe_cells(
+    mark: NDArray[np.int32],
+    visit: int,
+    gx0: int,
+    gy0: int,
+    c: float,
+    tau: float,
+    px: F64,
+    py: F64,
+    off_y: NDArray[np.int64],
+    off_x: NDArray[np.int64],
+    geometry: F64,
+    turn: int,
+    ranges: F64,
+    r_all: F64,
+    valid: NDArray[np.bool_],
+    linked: NDArray[np.bool_],
+    xr: F64,
+    yr: F64,
+    perpendicular: bool,
+    cell_x: NDArray[np.int64],
+    cell_y: NDArray[np.int64],
+    d: NDArray[np.float32],
+    wo: NDArray[np.float32],
+) -> int:
+    """The observations of `integrate_scan`: every cell within the disc ``off_y``, ``off_x``
+    around the points (``px``, ``py``), once (``mark`` holds ``visit`` for the cells done),
+    back-projected into the scan (``geometry`` = sensor x, y, first beam's heading and
+    1 / angle increment; ``turn`` beams make a full circle). ``r_all`` are the ranges with 0
+    for invalid beams, ``linked`` whether neighbouring returns span a surface, ``xr``, ``yr``
+    the returns relative to the sensor. The cells observed at most ``tau`` behind the surface
+    go, with their truncated signed distance and observation weight, to the first rows of
+    ``cell_x``, ``cell_y`` (global cell indices), ``d`` and ``wo``; returns how many."""
+    n = len(ranges)
+    ox, oy, a0, inv_inc = geometry[0], geometry[1], geometry[2], geometry[3]
+    m = 0
+    for k in range(len(px)):
+        cx = math.floor(px[k] / c)
+        cy = math.floor(py[k] / c)
+        for q in range(len(off_y)):
+            gx = cx + off_x[q]
+            gy = cy + off_y[q]
+            if mark[gy - gy0, gx - gx0] == visit:
+                continue
+            mark[gy - gy0, gx - gx0] = visit
+            wx = (gx + 0.5) * c - ox
+            wy = (gy + 0.5) * c - oy
+            # polar angle from the first beam, in [0, 2π): the fractional beam index
+            phi = ((math.atan2(wy, wx) - a0) % (2 * math.pi)) * inv_inc
+            beam = int(np.rint(phi))
+            # half a beam before the first one rounds to a full turn: that is beam 0; the cells
+            # beyond the last beam (outside a field of view under 360°) are not in view
+            if beam >= turn:
+                beam -= turn
+            in_view = beam < n
+            if not in_view:
+                beam = 0
+            ok = valid[beam] and in_view
+            r_cell = ranges[beam]
+            lo = max(min(math.floor(phi), n - 2), 0)
+            between = n >= 2 and linked[lo] and phi >= lo and phi <= lo + 1
+            if between:
+                t = min(max(phi - lo, 0.0), 1.0)
+                r_cell = r_all[lo] * (1 - t) + r_all[lo + 1] * t
+                ok = True
+            if not ok:
+                continue
+            dist = math.hypot(wx, wy)
+            sdf = r_cell - dist
+            w_obs = 1.0
+            if perpendicular:
+                # the distance along the ray times the cosine of the incidence on the surface
+                # the neighbouring returns span (the segment lo → lo + 1 between two linked
+                # returns, else the chord of the beam's linked neighbours) is the distance
+                # across the surface; a grazing return places its surface poorly and counts
+                # with weight cos²
+                rx = wx / max(dist, 1e-9)
+                ry = wy / max(dist, 1e-9)
+                if between:
+                    tx, ty = xr[lo + 1] - xr[lo], yr[lo + 1] - yr[lo]
+                else:
+                    a = beam - 1 if beam >= 1 and linked[beam - 1] else beam
+                    b = beam + 1 if beam < n - 1 and linked[beam] else beam
+                    tx, ty = xr[b] - xr[a], yr[b] - yr[a]
+                norm = math.hypot(tx, ty)
+                cos = 1.0
+                if norm > 0:
+                    cos = max(abs(tx * ry - ty * rx) / max(norm, 1e-12), _MIN_INCIDENCE_COS)
+                sdf = sdf * cos
+                w_obs = cos * cos
+            if not sdf >= -tau:
+                continue
+            cell_x[m] = gx
+            cell_y[m] = gy
+            d[m] = min(sdf, tau)
+            wo[m] = w_obs
+            m += 1
+    return m
+
+
+@njit(cache=True, nogil=True)
+def _fuse(
+    sdf: NDArray[np.float32],
+    weight: NDArray[np.float32],
+    gx0: int,
+    gy0: int,
+    max_weight: np.float32,
+    cell_x: NDArray[np.int64],
+    cell_y: NDArray[np.int64],
+    d: NDArray[np.float32],
+    wo: NDArray[np.float32],
+    m: int,
+) -> None:
+    """Average the first ``m`` observations into the grid (KinectFusion eq. 7–9, weight cap)."""
+    for k in range(m):
+        r, q = cell_y[k] - gy0, cell_x[k] - gx0
+        w_old = weight[r, q]
+        w_new = w_old + wo[k]
+        sdf[r, q] = (sdf[r, q] * w_old + d[k] * wo[k]) / w_new if w_old > 0 else d[k]
+        weight[r, q] = min(w_new, max_weight)
