@@ -10,7 +10,10 @@ map confirms them as static (a pillar: its cells have gathered weight over many 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 __all__ = ["foreground_blobs"]
@@ -37,37 +40,60 @@ def foreground_blobs(
     (m) farther than the segment's nearer end. Segments touching the field of view's edge are
     not blobs (what lies beyond is unknown).
     """
-    n = len(ranges)
-    out = np.full(n, -1, np.intp)
-    if n < 3 or not np.any(valid):
-        return out
-    r = np.where(valid, ranges, np.inf)
-    dr = np.abs(np.diff(np.where(valid, ranges, 0.0)))
-    link = valid[:-1] & valid[1:] & (dr <= break_distance + 2.0 * angle_increment * r[:-1])
-    # segment starts: a valid beam not linked to its predecessor
-    start = np.flatnonzero(valid & ~np.concatenate([[False], link]))
-    end = np.flatnonzero(valid & ~np.concatenate([link, [False]]))
-    if len(start) == 0:
-        return out
-    a0 = start * angle_increment
-    a1 = end * angle_increment
-    width = np.hypot(
-        r[end] * np.cos(a1) - r[start] * np.cos(a0), r[end] * np.sin(a1) - r[start] * np.sin(a0)
-    )
-    inner = (start > 0) & (end < n - 1)
-    left = np.where(inner, r[np.maximum(start - 1, 0)], -np.inf)  # inf where no return
-    right = np.where(inner, r[np.minimum(end + 1, n - 1)], -np.inf)
-    blob = (
-        inner
-        & (end - start + 1 >= min_beams)
-        & (width <= max_width)
-        & (left >= r[start] + min_jump)
-        & (right >= r[end] + min_jump)
-    )
-    if np.any(blob):
-        lengths = end[blob] - start[blob] + 1
-        idx = np.repeat(start[blob], lengths) + (
-            np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+    out = np.full(len(ranges), -1, np.intp)
+    if len(ranges) >= 3:
+        _label_blobs(
+            np.ascontiguousarray(ranges, np.float64),
+            np.ascontiguousarray(valid, np.bool_),
+            angle_increment,
+            max_width,
+            min_beams,
+            min_jump,
+            break_distance,
+            out,
         )
-        out[idx] = np.repeat(np.arange(len(lengths)), lengths)
     return out
+
+
+@njit(cache=True, nogil=True)
+def _label_blobs(
+    ranges: F64,
+    valid: NDArray[np.bool_],
+    angle_increment: float,
+    max_width: float,
+    min_beams: int,
+    min_jump: float,
+    break_distance: float,
+    out: NDArray[np.intp],
+) -> None:
+    """`foreground_blobs` in one pass over the segments."""
+    n = len(ranges)
+    label = 0
+    b = 0
+    while b < n:
+        if not valid[b]:
+            b += 1
+            continue
+        start = b
+        while (
+            b + 1 < n
+            and valid[b + 1]
+            and abs(ranges[b + 1] - ranges[b]) <= break_distance + 2.0 * angle_increment * ranges[b]
+        ):
+            b += 1
+        end = b
+        b += 1
+        if start == 0 or end == n - 1 or end - start + 1 < min_beams:
+            continue
+        a0 = start * angle_increment
+        a1 = end * angle_increment
+        r0, r1 = ranges[start], ranges[end]
+        width = math.hypot(
+            r1 * math.cos(a1) - r0 * math.cos(a0), r1 * math.sin(a1) - r0 * math.sin(a0)
+        )
+        # beyond each end: no return (infinitely far), or one at least min_jump farther
+        left = ranges[start - 1] if valid[start - 1] else math.inf
+        right = ranges[end + 1] if valid[end + 1] else math.inf
+        if width <= max_width and left >= r0 + min_jump and right >= r1 + min_jump:
+            out[start : end + 1] = label
+            label += 1

@@ -147,42 +147,90 @@ def _nearest_slots(
         slot[k], d2[k] = _nearest_slot(px, py, geometry, n, window, x[k], y[k])
 
 
-def _pca_normals(
-    pts: F64, have: NDArray[np.bool_], beams: NDArray[np.intp], origin: F64, max_gap: float
-) -> tuple[F64, NDArray[np.bool_]]:
-    """Normals (towards the sensor) of ``beams`` from the minor principal axis of their ±2
-    neighbouring points, and whether they describe a line (see `model_scan`)."""
+@njit(cache=True, nogil=True)
+def _pca_normal(
+    pts: F64, have: NDArray[np.bool_], b: int, origin: F64, max_gap: float
+) -> tuple[float, float, bool]:
+    """The normal (towards the sensor at ``origin``) of beam ``b`` from the minor principal axis
+    of its ±2 neighbouring points (see `model_scan`), and whether they describe a line."""
     n = len(have)
-    x0 = np.where(have, pts[:, 0], 0.0)
-    y0 = np.where(have, pts[:, 1], 0.0)
-    offsets = np.arange(-2, 3)[:, None]
-    nb = beams[None, :] + offsets  # (5, m) neighbouring beams
-    inside = (nb >= 0) & (nb < n)
-    nb = np.clip(nb, 0, n - 1)
-    px, py = x0[beams], y0[beams]
-    qx = x0[nb] - px
-    qy = y0[nb] - py
-    gap = max_gap * np.maximum(np.abs(offsets), 1)
-    ok = inside & have[nb] & have[beams] & (np.hypot(qx, qy) <= gap)
-    qx = np.where(ok, qx, 0.0)
-    qy = np.where(ok, qy, 0.0)
-    cnt = ok.sum(axis=0)
-    c = np.maximum(cnt, 1)
-    mx, my = qx.sum(axis=0) / c, qy.sum(axis=0) / c
-    cxx = (qx * qx).sum(axis=0) / c - mx**2
-    cyy = (qy * qy).sum(axis=0) / c - my**2
-    cxy = (qx * qy).sum(axis=0) / c - mx * my
+    px, py = pts[b, 0], pts[b, 1]
+    cnt = 0
+    sx = sy = sxx = syy = sxy = 0.0
+    for off in range(-2, 3):
+        j = b + off
+        if not (0 <= j < n and have[j]):
+            continue
+        qx = pts[j, 0] - px
+        qy = pts[j, 1] - py
+        # normals never bridge depth jumps: neighbours within max_gap per beam of offset
+        if not math.hypot(qx, qy) <= max_gap * max(abs(off), 1):
+            continue
+        cnt += 1
+        sx += qx
+        sy += qy
+        sxx += qx * qx
+        syy += qy * qy
+        sxy += qx * qy
+    c = max(cnt, 1)
+    mx, my = sx / c, sy / c
+    cxx = sxx / c - mx**2
+    cyy = syy / c - my**2
+    cxy = sxy / c - mx * my
     # direction of the major axis: 0.5·atan2(2cxy, cxx − cyy); the normal is perpendicular
-    theta = 0.5 * np.arctan2(2 * cxy, cxx - cyy)
-    normals = np.column_stack([-np.sin(theta), np.cos(theta)])
-    flip = normals[:, 0] * (origin[0] - px) + normals[:, 1] * (origin[1] - py) < 0
-    normals[flip] *= -1
+    theta = 0.5 * math.atan2(2 * cxy, cxx - cyy)
+    nx, ny = -math.sin(theta), math.cos(theta)
+    if nx * (origin[0] - px) + ny * (origin[1] - py) < 0:
+        nx, ny = -nx, -ny
     # a line needs ≥ 3 points and a clear direction (major ≫ minor eigenvalue)
     tr = cxx + cyy
     det = cxx * cyy - cxy * cxy
-    disc = np.sqrt(np.maximum(tr * tr / 4 - det, 0.0))
-    line = (cnt >= 3) & (tr / 2 - disc <= 0.1 * np.maximum(tr / 2 + disc, 1e-12))
-    return normals, line
+    disc = math.sqrt(max(tr * tr / 4 - det, 0.0))
+    return nx, ny, cnt >= 3 and tr / 2 - disc <= 0.1 * max(tr / 2 + disc, 1e-12)
+
+
+@njit(cache=True, nogil=True)
+def _unit_gradients(
+    grad: F64,
+    known: NDArray[np.bool_],
+    beams: NDArray[np.intp],
+    min_norm: float,
+    normals: F64,
+    valid: NDArray[np.bool_],
+) -> None:
+    """The map's surface normals: the gradients at least ``min_norm`` long, as unit vectors."""
+    for k in range(len(beams)):
+        norm = math.hypot(grad[k, 0], grad[k, 1])
+        if known[k] and norm > min_norm:
+            normals[beams[k], 0] = grad[k, 0] / norm
+            normals[beams[k], 1] = grad[k, 1] / norm
+            valid[beams[k]] = True
+
+
+@njit(cache=True, nogil=True)
+def _complete_model(
+    pts: F64,
+    have: NDArray[np.bool_],
+    rays: F64,
+    origin: F64,
+    max_gap: float,
+    min_incidence_cos: float,
+    normals: F64,
+    valid: NDArray[np.bool_],
+) -> None:
+    """The scan's own normals (`_pca_normal`) where the map gave none, the grazing rays left
+    out, NaN where there is no point or normal."""
+    for b in range(len(have)):
+        if have[b] and not valid[b]:
+            normals[b, 0], normals[b, 1], valid[b] = _pca_normal(pts, have, b, origin, max_gap)
+        # grazing rays: a range error there says almost nothing across the surface but its
+        # noisy normal couples it into the along-surface direction (the axis of a corridor)
+        if abs(normals[b, 0] * rays[b, 0] + normals[b, 1] * rays[b, 1]) < min_incidence_cos:
+            valid[b] = False
+        if not have[b]:
+            pts[b, 0] = pts[b, 1] = math.nan
+        if not valid[b]:
+            normals[b, 0] = normals[b, 1] = math.nan
 
 
 def model_scan(
@@ -208,30 +256,18 @@ def model_scan(
     oriented towards the sensor.
     """
     n = len(ranges)
+    origin = np.asarray(origin, np.float64)
     a = yaw + angle_min + angle_increment * np.arange(n)
-    pts = origin + ranges[:, None] * np.column_stack([np.cos(a), np.sin(a)])
+    rays = np.column_stack([np.cos(a), np.sin(a)])
+    pts = origin + ranges[:, None] * rays
     have = np.isfinite(ranges)
     normals = np.zeros((n, 2))
     valid = np.zeros(n, bool)
-    todo = have
     if gradient is not None and np.any(have):
         idx = np.flatnonzero(have)
-        grad, ok = gradient(pts[idx])
-        norm = np.hypot(grad[:, 0], grad[:, 1])
-        ok &= norm > 0.3
-        normals[idx[ok]] = grad[ok] / norm[ok, None]
-        valid[idx[ok]] = True
-        todo = have & ~valid
-    rest = np.flatnonzero(todo)
-    if len(rest):
-        normals[rest], valid[rest] = _pca_normals(pts, have, rest, origin, max_gap)
-    # grazing rays: a range error there says almost nothing across the surface but its noisy
-    # normal couples it into the along-surface direction (the axis of a corridor)
-    ray = np.column_stack([np.cos(a), np.sin(a)])
-    cos_inc = np.abs(np.einsum("ij,ij->i", np.nan_to_num(normals), ray))
-    valid &= cos_inc >= min_incidence_cos
-    pts[~have] = np.nan
-    normals[~valid] = np.nan
+        grad, known = gradient(pts[idx])
+        _unit_gradients(grad, known, idx, 0.3, normals, valid)
+    _complete_model(pts, have, rays, origin, max_gap, min_incidence_cos, normals, valid)
     return ModelScan(
         origin=np.asarray(origin, np.float64),
         yaw=float(yaw),
@@ -355,15 +391,29 @@ class _Objective:
         than 3). The step is a rotation about the current sensor position plus a translation:
         additive in (x, y, yaw), because the Jacobian's rotation column uses the arm from the
         sensor."""
-        _, _, e, J = self.at(pose, gate)
-        if len(e) < 3:
+        px, py, pnx, pny = self.model._padded
+        H = self.P.copy()
+        g = np.zeros(3)
+        m = _huber_normal_equations(
+            np.array([math.cos(pose[2]), math.sin(pose[2]), pose[0], pose[1]]),
+            self.sx,
+            self.sy,
+            px,
+            py,
+            pnx,
+            pny,
+            self.model._beam_geometry,
+            len(self.model.valid),
+            gate,
+            self.huber,
+            H,
+            g,
+        )
+        if m < 3:
             return None
-        ae = np.abs(e)
-        w = np.where(ae <= self.huber, 1.0, self.huber / np.maximum(ae, 1e-12))
         dp = pose - self.pred
         dp[2] = math.remainder(dp[2], 2 * math.pi)
-        Jw = J * w[:, None]
-        return -_solve3(Jw.T @ J + self.P, Jw.T @ e + self.P.diagonal() * dp)
+        return -_solve3(H, g + self.P.diagonal() * dp)
 
     def refine_at_gate(self, pose: F64, min_distance: float, iterations: int = 3) -> F64 | None:
         """A few steps from ``pose`` with the gate at twice, then at ``min_distance`` (None when
@@ -404,6 +454,31 @@ class _Objective:
 
 
 @njit(cache=True, nogil=True)
+def _line_term(
+    pose: F64,
+    x_s: float,
+    y_s: float,
+    px: F64,
+    py: F64,
+    pnx: F64,
+    pny: F64,
+    geometry: F64,
+    n: int,
+) -> tuple[float, float, float, float, float]:
+    """A scene point (``x_s``, ``y_s``, sensor frame) moved by ``pose`` = (cos, sin, x, y) and
+    associated with the padded model (`ModelScan._nearest`, ±1 beam): its squared distance to
+    the model point, its point-to-line residual and the residual's Jacobian in (x, y, yaw
+    about the sensor position)."""
+    c, s, x0, y0 = pose[0], pose[1], pose[2], pose[3]
+    x = c * x_s - s * y_s + x0
+    y = s * x_s + c * y_s + y0
+    b, d2 = _nearest_slot(px, py, geometry, n, 1, x, y)
+    nx, ny = pnx[b], pny[b]
+    e = nx * (x - px[b]) + ny * (y - py[b])
+    return d2, e, nx, ny, ny * (x - x0) - nx * (y - y0)
+
+
+@njit(cache=True, nogil=True)
 def _gated_line_terms(
     pose: F64,
     sx: F64,
@@ -419,31 +494,62 @@ def _gated_line_terms(
     e: F64,
     J: F64,
 ) -> tuple[int, int]:
-    """Scene points (``sx``, ``sy``, sensor frame) moved by ``pose`` = (cos, sin, x, y) and
-    associated with the padded model (`ModelScan._nearest`, ±1 beam): of those within ``gate``
-    of their model point, in order, the distance, the point-to-line residual and its Jacobian
-    in (x, y, yaw about the sensor position) go to the first rows of ``dist``, ``e``, ``J``.
+    """`_line_term` of every scene point: of those within ``gate`` of their model point, in
+    order, the distance, residual and Jacobian go to the first rows of ``dist``, ``e``, ``J``.
     Returns the overlap (points with a model point) and how many rows were written."""
-    c, s, x0, y0 = pose[0], pose[1], pose[2], pose[3]
     overlap = 0
     m = 0
     for k in range(len(sx)):
-        x = c * sx[k] - s * sy[k] + x0
-        y = s * sx[k] + c * sy[k] + y0
-        b, d2 = _nearest_slot(px, py, geometry, n, 1, x, y)
+        d2, ek, j0, j1, j2 = _line_term(pose, sx[k], sy[k], px, py, pnx, pny, geometry, n)
         if d2 < _FAR_D2:
             overlap += 1
         d = math.sqrt(d2)
-        if not d < gate:
-            continue
-        nx, ny = pnx[b], pny[b]
-        dist[m] = d
-        e[m] = nx * (x - px[b]) + ny * (y - py[b])
-        J[m, 0] = nx
-        J[m, 1] = ny
-        J[m, 2] = ny * (x - x0) - nx * (y - y0)
-        m += 1
+        if d < gate:
+            dist[m], e[m] = d, ek
+            J[m, 0], J[m, 1], J[m, 2] = j0, j1, j2
+            m += 1
     return overlap, m
+
+
+@njit(cache=True, nogil=True)
+def _huber_normal_equations(
+    pose: F64,
+    sx: F64,
+    sy: F64,
+    px: F64,
+    py: F64,
+    pnx: F64,
+    pny: F64,
+    geometry: F64,
+    n: int,
+    gate: float,
+    huber: float,
+    H: F64,
+    g: F64,
+) -> int:
+    """Adds JᵀWJ and JᵀWe of the scene points within ``gate`` of their model point
+    (`_line_term`; Huber weights W, threshold ``huber``) to ``H`` (3, 3) and ``g`` (3,).
+    Returns how many points took part."""
+    m = 0
+    for k in range(len(sx)):
+        d2, e, j0, j1, j2 = _line_term(pose, sx[k], sy[k], px, py, pnx, pny, geometry, n)
+        if not math.sqrt(d2) < gate:
+            continue
+        ae = abs(e)
+        w = 1.0 if ae <= huber else huber / max(ae, 1e-12)
+        wj0, wj1, wj2 = w * j0, w * j1, w * j2
+        H[0, 0] += wj0 * j0
+        H[0, 1] += wj0 * j1
+        H[0, 2] += wj0 * j2
+        H[1, 1] += wj1 * j1
+        H[1, 2] += wj1 * j2
+        H[2, 2] += wj2 * j2
+        g[0] += wj0 * e
+        g[1] += wj1 * e
+        g[2] += wj2 * e
+        m += 1
+    H[1, 0], H[2, 0], H[2, 1] = H[0, 1], H[0, 2], H[1, 2]
+    return m
 
 
 def icp_point_to_line(

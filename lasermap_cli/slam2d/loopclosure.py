@@ -1,8 +1,7 @@
 """Loop-closure verification: register one submap's points against an older submap's.
 
 Candidates come from the caller (submap centres within a search radius, not neighbours in
-time). Each is verified by point-to-line ICP over a KD-tree from a few initial headings around
-the current estimate, then accepted by inlier voting: the share of the new submap's points that
+time). Each is verified by point-to-line ICP over a KD-tree from the current estimate, then accepted by inlier voting: the share of the new submap's points that
 lie within ``inlier_distance`` of the old submap must be high, the overlap large enough and the
 registration well constrained in every direction (a corridor constrains only across its axis: the edge's information says so).
 """
@@ -124,71 +123,46 @@ def match_submaps(
     new_points: F64,
     guess: F64,
     *,
-    heading_offsets_deg: tuple[float, ...] = (0.0, -4.0, 4.0),
     inlier_distance: float = 0.1,
     overlap_distance: float = 0.5,
     min_inlier_ratio: float = 0.7,
     min_inliers: int = 100,
     min_eigen: float = 0.05,
 ) -> LoopMatch:
-    """Register ``new_points`` (new submap frame) onto ``old`` starting near ``guess`` (T_old_new).
+    """Register ``new_points`` (new submap frame) onto ``old`` starting at ``guess`` (T_old_new).
 
-    The other headings in ``heading_offsets_deg`` are tried only while no start is accepted
-    and the last one had at least ``min_inliers`` new points within ``overlap_distance`` of
-    the old submap (too little common structure: a turn of a few degrees will not find more).
     Votes: of the new points within ``overlap_distance`` of the old submap after alignment, the
     share within ``inlier_distance`` must reach ``min_inlier_ratio`` (and at least
     ``min_inliers`` points); the second-smallest eigenvalue of the point-to-line JᵀJ per inlier
     (x, y, and yaw scaled by the submap radius) must exceed ``min_eigen``: one unobservable
     direction (a corridor's axis) is allowed, and `LoopMatch.information` carries it with its
     small weight into the pose graph.
+
+    One start suffices: the first gate (1 m) takes the registration from the drift of a few
+    submaps into its basin. (Restarts at ±4° of heading, tried on 24 sample and 10 paper walks,
+    accepted 42 of 2827 edges more and changed no walk's ATE by more than a millimetre, at
+    about a third of the loop-closure time.)
     """
-    best: LoopMatch | None = None
+    pose0 = np.asarray(guess, np.float64).copy()
     if len(old.points) < 10 or len(new_points) < 10:
-        return LoopMatch(
-            np.asarray(guess, np.float64), 0.0, 0, math.inf, 0.0, False, np.zeros((3, 3))
-        )
+        return LoopMatch(pose0, 0.0, 0, math.inf, 0.0, False, np.zeros((3, 3)))
     centre = new_points.mean(axis=0)
     radius = max(float(np.sqrt(((new_points - centre) ** 2).sum(axis=1).mean())), 1.0)
-    for off in heading_offsets_deg:
-        pose0 = np.asarray(guess, np.float64).copy()
-        # rotate about the new submap's centroid so that the offset does not swing it away
-        a = math.radians(off)
-        c0, s0 = math.cos(pose0[2]), math.sin(pose0[2])
-        pc = pose0[:2] + np.array(
-            [c0 * centre[0] - s0 * centre[1], s0 * centre[0] + c0 * centre[1]]
-        )
-        pose0[2] += a
-        c1, s1 = math.cos(pose0[2]), math.sin(pose0[2])
-        pose0[:2] = pc - np.array(
-            [c1 * centre[0] - s1 * centre[1], s1 * centre[0] + c1 * centre[1]]
-        )
-        pose, q = _icp(old, new_points, pose0, (1.0, 0.5, 0.25, 0.1))
-        d, idx = old.tree.query(q, distance_upper_bound=overlap_distance)
-        over = np.isfinite(d)
-        inl = d < inlier_distance
-        n_over, n_in = int(over.sum()), int(inl.sum())
-        ratio = n_in / n_over if n_over else 0.0
-        if n_in >= 3:
-            nrm = old.normals[idx[inl]]
-            arm = (q[inl] - pose[:2]) / radius
-            J = np.column_stack(
-                [nrm[:, 0], nrm[:, 1], nrm[:, 1] * arm[:, 0] - nrm[:, 0] * arm[:, 1]]
-            )
-            e = np.einsum("ij,ij->i", nrm, q[inl] - old.points[idx[inl]])
-            M = J.T @ J / n_in
-            eig = float(np.linalg.eigvalsh(M)[1])
-            rms = float(np.sqrt(np.mean(e * e)))
-            S = np.diag([1.0, 1.0, 1.0 / radius])
-            info = S @ M @ S
-        else:
-            eig, rms, info = 0.0, math.inf, np.zeros((3, 3))
-        ok = ratio >= min_inlier_ratio and n_in >= min_inliers and eig >= min_eigen
-        cand = LoopMatch(pose, ratio, n_in, rms, eig, ok, info)
-        if best is None or (cand.accepted, cand.inliers) > (best.accepted, best.inliers):
-            best = cand
-        # another heading is worth trying only where this start found enough common structure
-        if best.accepted or n_over < min_inliers:
-            break
-    assert best is not None
-    return best
+    pose, q = _icp(old, new_points, pose0, (1.0, 0.5, 0.25, 0.1))
+    d, idx = old.tree.query(q, distance_upper_bound=overlap_distance)
+    over = np.isfinite(d)
+    inl = d < inlier_distance
+    n_over, n_in = int(over.sum()), int(inl.sum())
+    ratio = n_in / n_over if n_over else 0.0
+    if n_in < 3:
+        return LoopMatch(pose, ratio, n_in, math.inf, 0.0, False, np.zeros((3, 3)))
+    nrm = old.normals[idx[inl]]
+    arm = (q[inl] - pose[:2]) / radius
+    J = np.column_stack([nrm[:, 0], nrm[:, 1], nrm[:, 1] * arm[:, 0] - nrm[:, 0] * arm[:, 1]])
+    e = np.einsum("ij,ij->i", nrm, q[inl] - old.points[idx[inl]])
+    M = J.T @ J / n_in
+    eig = float(np.linalg.eigvalsh(M)[1])
+    rms = float(np.sqrt(np.mean(e * e)))
+    S = np.diag([1.0, 1.0, 1.0 / radius])
+    ok = ratio >= min_inlier_ratio and n_in >= min_inliers and eig >= min_eigen
+    return LoopMatch(pose, ratio, n_in, rms, eig, ok, S @ M @ S)

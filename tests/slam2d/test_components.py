@@ -263,6 +263,54 @@ def test_the_known_prefilter_never_drops_a_valid_sample() -> None:
     assert maybe.mean() < 0.3  # it does rule out most of the unknown space
 
 
+def test_sampling_agrees_with_a_direct_bilinear_reference() -> None:
+    """The compiled lookups against the textbook formulas: bilinear over the 4 cells whose
+    centres surround the point (valid only when all 4 are in the grid and known), the weight of
+    the cell containing it, and central differences one cell apart; NaN and far-off points are
+    not valid."""
+    grid = _grid_from(np.array([6.0, 1.5, 0.3]))
+    rng = np.random.default_rng(4)
+    x0, y0 = grid.origin
+    rows, cols = grid.shape
+    c = grid.cell_size
+    xy = rng.uniform([x0 - 0.2, y0 - 0.2], [x0 + cols * c + 0.2, y0 + rows * c + 0.2], (50_000, 2))
+    near = np.flatnonzero(grid.weight_at(xy) > 0)  # most of the grid is unknown
+    xy = np.concatenate([xy[:5000], xy[near], [[np.nan, 1.0], [1.0, np.inf], [1e30, -1e30]]])
+
+    u = (xy[:, 0] - x0) / c - 0.5
+    v = (xy[:, 1] - y0) / c - 0.5
+    i, j = np.floor(u), np.floor(v)
+    inside = (i >= 0) & (j >= 0) & (i < cols - 1) & (j < rows - 1)
+    ii, jj = np.where(inside, i, 0).astype(int), np.where(inside, j, 0).astype(int)
+    with np.errstate(invalid="ignore"):  # inf − inf at the infinite point
+        fu, fv = u - i, v - j
+    s = grid.sdf.astype(np.float64)
+    ref = (s[jj, ii] * (1 - fu) + s[jj, ii + 1] * fu) * (1 - fv) + (
+        s[jj + 1, ii] * (1 - fu) + s[jj + 1, ii + 1] * fu
+    ) * fv
+    ref_ok = inside & np.isfinite(ref)
+    value, ok = grid.sample(xy)
+    assert ref_ok.sum() > 1000
+    np.testing.assert_array_equal(ok, ref_ok)
+    np.testing.assert_allclose(value[ok], ref[ok], atol=1e-12)
+    assert np.all(value[~ok] == 0.0)
+
+    ci = np.floor(np.nan_to_num((xy[:, 0] - x0) / c, nan=-1, posinf=-1, neginf=-1))
+    cj = np.floor(np.nan_to_num((xy[:, 1] - y0) / c, nan=-1, posinf=-1, neginf=-1))
+    held = (ci >= 0) & (cj >= 0) & (ci < cols) & (cj < rows)
+    w_ref = np.where(
+        held, grid.weight[np.where(held, cj, 0).astype(int), np.where(held, ci, 0).astype(int)], 0
+    )
+    np.testing.assert_array_equal(grid.weight_at(xy), w_ref)
+
+    grad, g_ok = grid.gradient(xy)
+    h = np.array([[c, 0.0], [-c, 0.0], [0.0, c], [0.0, -c]])
+    parts = [grid.sample(xy + d) for d in h]
+    np.testing.assert_array_equal(g_ok, np.all([k for _, k in parts], axis=0))
+    np.testing.assert_allclose(grad[g_ok, 0], ((parts[0][0] - parts[1][0]) / (2 * c))[g_ok])
+    np.testing.assert_allclose(grad[g_ok, 1], ((parts[2][0] - parts[3][0]) / (2 * c))[g_ok])
+
+
 def test_the_small_icp_solves_agree_with_lapack() -> None:
     """The adjugate solve and the inertia count that replace `solve` / `eigvalsh` per ICP step."""
     rng = np.random.default_rng(3)
