@@ -4,6 +4,12 @@
     trajectory = base_trajectory(result.times, result.poses, T_base_profiler)
 
 `run_slam2d` takes any iterable of `LaserScan` (no log reading inside); see `slam` for the steps.
+
+Every stage works per beam or per grid cell on a few hundred to a few thousand of them, where
+numpy's fixed cost per call is most of the time; those loops (TSD sampling, ray-casting,
+integration, ICP association and normal equations, model normals, blob labels) are compiled
+with numba (``@njit(cache=True)``: the first run compiles them, about 6 s, into
+``__pycache__``), each beside the numpy-level function that calls it.
 """
 
 from __future__ import annotations
