@@ -1,8 +1,7 @@
 """Hit/miss occupancy grids from the 2D profiler and a trajectory (planar projection).
 
-Every beam is ray-cast through the grid with the exact cell traversal of
-`lasermap_cli.maps.raycast` (Amanatides & Woo 1987): the cells it passes are *misses*, the
-cell of its end point a *hit*. A cell's occupancy is ``p = hits / (hits + misses)``; three
+Every beam is walked through the grid cell by cell (Amanatides & Woo 1987, compiled): the
+cells it passes are *misses*, the cell of its end point a *hit*. A cell's occupancy is ``p = hits / (hits + misses)``; three
 states: unknown (no observation), occupied (``p > occupied_threshold``), free (otherwise),
 with the noise fringe of surfaces left unknown (`occupancy_states`, ``sharpen``).
 
@@ -13,15 +12,16 @@ a finite range at or beyond ``range_max``) means nothing within range, so the be
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from lasermap_cli.geometry.trajectory import Trajectory
 from lasermap_cli.io.records import LaserScan
-from lasermap_cli.maps.raycast import segment_cells_batched
 
 __all__ = [
     "HitMissGrid",
@@ -149,33 +149,82 @@ def count_hits_misses(
         lo, hi = np.array(bounds[:2], float), np.array(bounds[2:], float)
     origin = np.floor(lo / resolution) * resolution
     width, height = (np.ceil((hi - origin) / resolution).astype(np.int64) + 1).tolist()
-    cells_n = width * height
-    hits = np.zeros(cells_n, np.int64)
-    misses = np.zeros(cells_n, np.int64)
-    sum_x = np.zeros(cells_n)
-    sum_y = np.zeros(cells_n)
+    hits = np.zeros((height, width), np.int64)
+    misses = np.zeros((height, width), np.int64)
+    sum_x = np.zeros((height, width))
+    sum_y = np.zeros((height, width))
     g0 = (starts - origin) / resolution
     g1 = (ends - origin) / resolution
-    for offset, seg, cells, last in segment_cells_batched(g0, g1):
-        inside = (cells[:, 0] >= 0) & (cells[:, 0] < width) & (cells[:, 1] >= 0)
-        inside &= cells[:, 1] < height
-        flat = cells[:, 1] * width + cells[:, 0]
-        is_hit = last & hit[offset + seg]
-        take = is_hit & inside
-        hits += np.bincount(flat[take], minlength=cells_n)
-        ends_local = ends[offset + seg[take]] - origin
-        sum_x += np.bincount(flat[take], ends_local[:, 0], minlength=cells_n)
-        sum_y += np.bincount(flat[take], ends_local[:, 1], minlength=cells_n)
-        misses += np.bincount(flat[~is_hit & inside], minlength=cells_n)
-        if progress is not None and len(seg):
-            progress(int(seg[-1]) + 1)
+    ends_local = ends - origin
+    hit = np.ascontiguousarray(hit, np.bool_)
+    chunk = 1 << 18  # rays per call: the progress bar moves
+    for a in range(0, len(g0), chunk):
+        b = min(a + chunk, len(g0))
+        _count_rays(
+            g0[a:b], g1[a:b], hit[a:b], ends_local[a:b], width, height, hits, misses, sum_x, sum_y
+        )
+        if progress is not None:
+            progress(b)
     return HitMissGrid(
-        hits.reshape(height, width),
-        misses.reshape(height, width),
+        hits,
+        misses,
         float(resolution),
         (float(origin[0]), float(origin[1])),
-        np.stack([sum_x.reshape(height, width), sum_y.reshape(height, width)], axis=-1),
+        np.stack([sum_x, sum_y], axis=-1),
     )
+
+
+@njit(cache=True, nogil=True)
+def _count_rays(
+    g0: F64,
+    g1: F64,
+    hit: NDArray[np.bool_],
+    ends_local: F64,
+    width: int,
+    height: int,
+    hits: NDArray[np.int64],
+    misses: NDArray[np.int64],
+    sum_x: F64,
+    sum_y: F64,
+) -> None:
+    """Walk every segment ``g0 → g1`` (cell units) through the grid cell by cell (Amanatides &
+    Woo: the next cell is across whichever grid line the segment meets first) and count a miss
+    in each cell it passes, a hit (with its end point ``ends_local``, m) in its last cell when
+    ``hit``; cells outside the (height, width) grid are skipped."""
+    for k in range(len(g0)):
+        x0, y0, x1, y1 = g0[k, 0], g0[k, 1], g1[k, 0], g1[k, 1]
+        if not (
+            math.isfinite(x0) and math.isfinite(y0) and math.isfinite(x1) and math.isfinite(y1)
+        ):
+            continue
+        ix, iy = math.floor(x0), math.floor(y0)
+        ex, ey = math.floor(x1), math.floor(y1)
+        dx, dy = x1 - x0, y1 - y0
+        step_x = 1 if dx > 0 else -1
+        step_y = 1 if dy > 0 else -1
+        # ray parameter of the next vertical / horizontal grid line, and between two of them
+        t_x = ((ix + 1 - x0) / dx if dx > 0 else (x0 - ix) / -dx) if dx != 0 else math.inf
+        t_y = ((iy + 1 - y0) / dy if dy > 0 else (y0 - iy) / -dy) if dy != 0 else math.inf
+        dt_x = abs(1.0 / dx) if dx != 0 else math.inf
+        dt_y = abs(1.0 / dy) if dy != 0 else math.inf
+        while True:
+            last = ix == ex and iy == ey
+            if 0 <= ix < width and 0 <= iy < height:
+                if last and hit[k]:
+                    hits[iy, ix] += 1
+                    sum_x[iy, ix] += ends_local[k, 0]
+                    sum_y[iy, ix] += ends_local[k, 1]
+                else:
+                    misses[iy, ix] += 1
+            if last:
+                break
+            # an axis already at its last cell does not step again (rounding near a corner)
+            if iy == ey or (ix != ex and t_x < t_y):
+                ix += step_x
+                t_x += dt_x
+            else:
+                iy += step_y
+                t_y += dt_y
 
 
 def occupancy_states(

@@ -7,7 +7,8 @@ from scipy.spatial.transform import Rotation
 
 from lasermap_cli.geometry.trajectory import Trajectory
 from lasermap_cli.io.records import LaserScan
-from lasermap_cli.maps.occupancy import profiler_occupancy, profiler_rays
+from lasermap_cli.maps.occupancy import count_hits_misses, profiler_occupancy, profiler_rays
+from lasermap_cli.maps.raycast import segment_cells
 
 HALF = 3.02  # the room spans [-3.02, 3.02]² around the sensor (walls inside cells)
 
@@ -74,3 +75,39 @@ def test_no_return_is_free_up_to_range_max() -> None:
 def test_beams_outside_the_trajectory_are_dropped() -> None:
     starts, _, _ = profiler_rays(scans(), still(10.0, 10.2), np.eye(4))
     assert 0 < len(starts) < 20 * 720
+
+
+def test_counting_walks_the_same_cells_as_the_exact_traversal() -> None:
+    """The compiled cell walk against `segment_cells` (the sort-based exact traversal): the
+    same hits and misses per cell for random rays, rays along a grid axis, rays from cell
+    centres and rays leaving the grid; NaN rays are skipped."""
+    rng = np.random.default_rng(5)
+    n = 3000
+    starts = rng.uniform(-1, 6, (n, 2))
+    angle = rng.uniform(0, 2 * np.pi, n)
+    length = rng.uniform(0, 4, n)
+    ends = starts + length[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
+    ends[:300, 1] = starts[:300, 1]  # along x
+    ends[300:600, 0] = starts[300:600, 0]  # along y
+    starts[600:900] = (np.floor(starts[600:900] / 0.1) + 0.5) * 0.1  # cell centres
+    ends[900:1000] = starts[900:1000]  # zero length: the start cell is the end cell
+    hit = rng.random(n) < 0.7
+    bounds = (0.0, 0.0, 5.0, 4.0)
+    counts = count_hits_misses(
+        np.vstack([starts, [[np.nan, 1.0]]]),
+        np.vstack([ends, [[1.0, 1.0]]]),
+        np.append(hit, True),
+        resolution=0.1,
+        bounds=bounds,
+    )
+    rows, cols = counts.hits.shape
+    seg, cells, last = segment_cells(starts / 0.1, ends / 0.1)
+    inside = (cells[:, 0] >= 0) & (cells[:, 0] < cols) & (cells[:, 1] >= 0) & (cells[:, 1] < rows)
+    is_hit = last & hit[seg]
+    hits = np.zeros((rows, cols), np.int64)
+    misses = np.zeros((rows, cols), np.int64)
+    np.add.at(hits, (cells[is_hit & inside, 1], cells[is_hit & inside, 0]), 1)
+    np.add.at(misses, (cells[~is_hit & inside, 1], cells[~is_hit & inside, 0]), 1)
+    assert hits.sum() > 500 and misses.sum() > 10_000
+    np.testing.assert_array_equal(counts.hits, hits)
+    np.testing.assert_array_equal(counts.misses, misses)
