@@ -2,9 +2,10 @@
 
 For every beam of the profiler's own geometry the zero crossing of the signed distance along
 the ray is found (KinectFusion, Newcombe et al. 2011, §3.4: march, detect the + → − sign change,
-interpolate linearly between the two samples that bracket it). Vectorised over all beams:
-beams with a range hint (the last scan's measurement from the same pose) start next to it and
-need a handful of samples; the others march coarsely in steps below the truncation band width.
+interpolate linearly between the two samples that bracket it), one compiled loop over the
+beams: beams with a range hint (the last scan's measurement from the same pose) start next to
+it and need a handful of samples; the others march coarsely in steps below the truncation
+band width and stop at the first sample inside the band.
 """
 
 from __future__ import annotations
