@@ -140,8 +140,8 @@ def match_submaps(
 
     One start suffices: the first gate (1 m) takes the registration from the drift of a few
     submaps into its basin. (Restarts at ±4° of heading, tried on 24 sample and 10 paper walks,
-    accepted 42 of 2827 edges more and changed no walk's ATE by more than a millimetre, at
-    about a third of the loop-closure time.)
+    accepted 42 of 2827 edges more for 46 % more registrations (paper seed 0), and changed
+    the ATE of no walk by more than a millimetre but one that loses track anyway, by 5 mm.)
     """
     pose0 = np.asarray(guess, np.float64).copy()
     if len(old.points) < 10 or len(new_points) < 10:
