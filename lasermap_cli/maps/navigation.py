@@ -22,9 +22,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
-from lasermap_cli.maps.raycast import segment_cells_batched
+from lasermap_cli.maps.raycast import cells_bound_2d, walk_cells_2d
 
 __all__ = ["NavigationMap", "estimate_floor_height", "navigation_map"]
 
@@ -126,11 +127,7 @@ def navigation_map(
         use = np.flatnonzero(band | on_floor)
         g0 = (origins[use, :2] - origin) / resolution
         g1 = (xyz[use, :2] - origin) / resolution
-        for _, _, cells, last in segment_cells_batched(g0, g1):
-            ok = ~last & (cells[:, 0] >= 0) & (cells[:, 0] < w) & (cells[:, 1] >= 0)
-            ok &= cells[:, 1] < h
-            passed = np.unique(cells[ok, 1] * w + cells[ok, 0])
-            data[passed[data[passed] == UNKNOWN]] = FREE
+        _free_along_rays(g0, g1, data.reshape(h, w))
     data[obstacle >= max(int(min_points), 1)] = OCCUPIED
     cell_floor = np.where(np.isfinite(cell_min), cell_min, np.nan).reshape(h, w)
     return NavigationMap(
@@ -141,3 +138,17 @@ def navigation_map(
         cell_floor=cell_floor,
         obstacle_points=obstacle.reshape(h, w),
     )
+
+
+@njit(cache=True, nogil=True)
+def _free_along_rays(g0: F64, g1: F64, data: NDArray[np.int8]) -> None:
+    """Every unknown cell of the (H, W) ``data`` that a segment ``g0 → g1`` (cell units) passes
+    before its last cell becomes free (`walk_cells_2d`)."""
+    h, w = data.shape
+    cells = np.empty((cells_bound_2d(g0, g1), 2), np.int64)
+    for k in range(len(g0)):
+        n = walk_cells_2d(g0[k, 0], g0[k, 1], g1[k, 0], g1[k, 1], cells)
+        for j in range(n - 1):
+            ix, iy = cells[j, 0], cells[j, 1]
+            if 0 <= ix < w and 0 <= iy < h and data[iy, ix] == UNKNOWN:
+                data[iy, ix] = FREE

@@ -1,7 +1,7 @@
 """Hit/miss occupancy grids from the 2D profiler and a trajectory (planar projection).
 
-Every beam is walked through the grid cell by cell (Amanatides & Woo 1987, compiled): the
-cells it passes are *misses*, the cell of its end point a *hit*. A cell's occupancy is ``p = hits / (hits + misses)``; three
+Every beam is walked through the grid cell by cell (`lasermap_cli.maps.raycast.walk_cells_2d`,
+Amanatides & Woo 1987): the cells it passes are *misses*, the cell of its end point a *hit*. A cell's occupancy is ``p = hits / (hits + misses)``; three
 states: unknown (no observation), occupied (``p > occupied_threshold``), free (otherwise),
 with the noise fringe of surfaces left unknown (`occupancy_states`, ``sharpen``).
 
@@ -12,7 +12,6 @@ a finite range at or beyond ``range_max``) means nothing within range, so the be
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -22,6 +21,7 @@ from numpy.typing import NDArray
 
 from lasermap_cli.geometry.trajectory import Trajectory
 from lasermap_cli.io.records import LaserScan
+from lasermap_cli.maps.raycast import cells_bound_2d, walk_cells_2d
 
 __all__ = [
     "HitMissGrid",
@@ -187,44 +187,22 @@ def _count_rays(
     sum_x: F64,
     sum_y: F64,
 ) -> None:
-    """Walk every segment ``g0 → g1`` (cell units) through the grid cell by cell (Amanatides &
-    Woo: the next cell is across whichever grid line the segment meets first) and count a miss
-    in each cell it passes, a hit (with its end point ``ends_local``, m) in its last cell when
-    ``hit``; cells outside the (height, width) grid are skipped."""
+    """Walk every segment ``g0 → g1`` (cell units) through the grid (`walk_cells_2d`) and count
+    a miss in each cell it passes, a hit (with its end point ``ends_local``, m) in its last
+    cell when ``hit``; cells outside the (height, width) grid are skipped."""
+    cells = np.empty((cells_bound_2d(g0, g1), 2), np.int64)
     for k in range(len(g0)):
-        x0, y0, x1, y1 = g0[k, 0], g0[k, 1], g1[k, 0], g1[k, 1]
-        if not (
-            math.isfinite(x0) and math.isfinite(y0) and math.isfinite(x1) and math.isfinite(y1)
-        ):
-            continue
-        ix, iy = math.floor(x0), math.floor(y0)
-        ex, ey = math.floor(x1), math.floor(y1)
-        dx, dy = x1 - x0, y1 - y0
-        step_x = 1 if dx > 0 else -1
-        step_y = 1 if dy > 0 else -1
-        # ray parameter of the next vertical / horizontal grid line, and between two of them
-        t_x = ((ix + 1 - x0) / dx if dx > 0 else (x0 - ix) / -dx) if dx != 0 else math.inf
-        t_y = ((iy + 1 - y0) / dy if dy > 0 else (y0 - iy) / -dy) if dy != 0 else math.inf
-        dt_x = abs(1.0 / dx) if dx != 0 else math.inf
-        dt_y = abs(1.0 / dy) if dy != 0 else math.inf
-        while True:
-            last = ix == ex and iy == ey
-            if 0 <= ix < width and 0 <= iy < height:
-                if last and hit[k]:
-                    hits[iy, ix] += 1
-                    sum_x[iy, ix] += ends_local[k, 0]
-                    sum_y[iy, ix] += ends_local[k, 1]
-                else:
-                    misses[iy, ix] += 1
-            if last:
-                break
-            # an axis already at its last cell does not step again (rounding near a corner)
-            if iy == ey or (ix != ex and t_x < t_y):
-                ix += step_x
-                t_x += dt_x
+        n = walk_cells_2d(g0[k, 0], g0[k, 1], g1[k, 0], g1[k, 1], cells)
+        for j in range(n):
+            ix, iy = cells[j, 0], cells[j, 1]
+            if not (0 <= ix < width and 0 <= iy < height):
+                continue
+            if j == n - 1 and hit[k]:
+                hits[iy, ix] += 1
+                sum_x[iy, ix] += ends_local[k, 0]
+                sum_y[iy, ix] += ends_local[k, 1]
             else:
-                iy += step_y
-                t_y += dt_y
+                misses[iy, ix] += 1
 
 
 def occupancy_states(
