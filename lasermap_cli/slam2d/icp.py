@@ -56,29 +56,27 @@ class ModelScan:
         return int(self.valid.sum())
 
     @cached_property
-    def _padded(self) -> tuple[F64, F64, F64, F64]:
-        """x, y of the model points and of their normals, with ``_PAD`` slots of padding before
-        the first beam and after the last. Beams without a point and normal (and the padding)
-        sit at ``_FAR``: a projective lookup needs no bounds check or mask."""
+    def _padded(self) -> F64:
+        """(4, n + 2·``_PAD``): rows x, y of the model points and of their normals, with
+        ``_PAD`` slots of padding before the first beam and after the last. Beams without a
+        point and normal (and the padding) sit at ``_FAR``: a projective lookup needs no bounds
+        check or mask."""
         n = len(self.valid)
         out = np.full((4, n + 2 * _PAD), _FAR)
         inner = slice(_PAD, _PAD + n)
         out[0, inner] = np.where(self.valid, self.points[:, 0], _FAR)
         out[1, inner] = np.where(self.valid, self.points[:, 1], _FAR)
         out[2:, inner] = np.where(self.valid, self.normals.T, 0.0)
-        return out[0], out[1], out[2], out[3]
+        return out
 
     def _nearest(self, x: F64, y: F64, window: int) -> tuple[NDArray[np.intp], F64]:
         """Padded index of the nearest model point among ±``window`` beams of the projective
         one (a padding slot when none) and the squared distance to it."""
-        px, py, _, _ = self._padded
         slot = np.empty(len(x), np.intp)
         d2 = np.empty(len(x))
         _nearest_slots(
-            px,
-            py,
+            self._padded,
             self._beam_geometry,
-            len(self.valid),
             window,
             np.ascontiguousarray(x, np.float64),
             np.ascontiguousarray(y, np.float64),
@@ -112,19 +110,19 @@ class ModelScan:
 
 
 @njit(cache=True, nogil=True)
-def _nearest_slot(
-    px: F64, py: F64, geometry: F64, n: int, window: int, x: float, y: float
-) -> tuple[int, float]:
-    """`ModelScan._nearest` for one point: the padded slot of the nearest model point among
-    ±``window`` beams of the projective one and the squared distance to it."""
+def _nearest_slot(padded: F64, geometry: F64, window: int, x: float, y: float) -> tuple[int, float]:
+    """`ModelScan._nearest` for one point: the slot of `ModelScan._padded` holding the nearest
+    model point among ±``window`` beams of the projective one, and the squared distance to it.
+    ``geometry`` is `ModelScan._beam_geometry`."""
+    n = padded.shape[1] - 2 * _PAD
     phi = math.atan2(y - geometry[1], x - geometry[0]) - geometry[2]
     centre = int(np.rint((phi % (2 * math.pi)) * geometry[3]))
     # from beam −window − 1 down and n + window up, every candidate is padding
     centre = min(max(centre, -window - 1), n + window)
     best, best_d2 = -1, math.inf
     for b in range(centre + _PAD - window, centre + _PAD + window + 1):
-        dx = x - px[b]
-        dy = y - py[b]
+        dx = x - padded[0, b]
+        dy = y - padded[1, b]
         d2 = dx * dx + dy * dy
         if d2 < best_d2:
             best, best_d2 = b, d2
@@ -133,10 +131,8 @@ def _nearest_slot(
 
 @njit(cache=True, nogil=True)
 def _nearest_slots(
-    px: F64,
-    py: F64,
+    padded: F64,
     geometry: F64,
-    n: int,
     window: int,
     x: F64,
     y: F64,
@@ -144,7 +140,7 @@ def _nearest_slots(
     d2: F64,
 ) -> None:
     for k in range(len(x)):
-        slot[k], d2[k] = _nearest_slot(px, py, geometry, n, window, x[k], y[k])
+        slot[k], d2[k] = _nearest_slot(padded, geometry, window, x[k], y[k])
 
 
 @njit(cache=True, nogil=True)
@@ -374,14 +370,18 @@ def _weak_axis_vote(
     return start
 
 
+def _cos_sin_xy(pose: F64) -> F64:
+    """(x, y, yaw) as the kernels take it: (cos yaw, sin yaw, x, y)."""
+    return np.array([math.cos(pose[2]), math.sin(pose[2]), pose[0], pose[1]])
+
+
 @dataclass(frozen=True)
 class _Objective:
     """The Huber-weighted point-to-line cost of a scene against a model plus the prior ``P`` at
-    the prediction ``pred``; ``sx``, ``sy`` are the scene points in the sensor frame."""
+    the prediction ``pred``."""
 
     model: ModelScan
-    sx: F64
-    sy: F64
+    scene: F64  # (2, N): x and y in the sensor frame
     pred: F64
     P: F64
     huber: float
@@ -391,19 +391,13 @@ class _Objective:
         than 3). The step is a rotation about the current sensor position plus a translation:
         additive in (x, y, yaw), because the Jacobian's rotation column uses the arm from the
         sensor."""
-        px, py, pnx, pny = self.model._padded
         H = self.P.copy()
         g = np.zeros(3)
         m = _huber_normal_equations(
-            np.array([math.cos(pose[2]), math.sin(pose[2]), pose[0], pose[1]]),
-            self.sx,
-            self.sy,
-            px,
-            py,
-            pnx,
-            pny,
+            _cos_sin_xy(pose),
+            self.scene,
+            self.model._padded,
             self.model._beam_geometry,
-            len(self.model.valid),
             gate,
             self.huber,
             H,
@@ -430,21 +424,13 @@ class _Objective:
     def at(self, pose: F64, gate: float) -> tuple[int, F64, F64, F64]:
         """At ``pose``: the overlap (points with a model correspondence) and, of the points
         within ``gate`` of the model, their distances, point-to-line residuals and Jacobians."""
-        px, py, pnx, pny = self.model._padded
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        e = np.empty(len(self.sx))
-        dist = np.empty(len(self.sx))
-        J = np.empty((len(self.sx), 3))
+        size = self.scene.shape[1]
+        dist, e, J = np.empty(size), np.empty(size), np.empty((size, 3))
         overlap, m = _gated_line_terms(
-            np.array([c, s, pose[0], pose[1]]),
-            self.sx,
-            self.sy,
-            px,
-            py,
-            pnx,
-            pny,
+            _cos_sin_xy(pose),
+            self.scene,
+            self.model._padded,
             self.model._beam_geometry,
-            len(self.model.valid),
             gate,
             dist,
             e,
@@ -455,15 +441,7 @@ class _Objective:
 
 @njit(cache=True, nogil=True)
 def _line_term(
-    pose: F64,
-    x_s: float,
-    y_s: float,
-    px: F64,
-    py: F64,
-    pnx: F64,
-    pny: F64,
-    geometry: F64,
-    n: int,
+    pose: F64, x_s: float, y_s: float, padded: F64, geometry: F64
 ) -> tuple[float, float, float, float, float]:
     """A scene point (``x_s``, ``y_s``, sensor frame) moved by ``pose`` = (cos, sin, x, y) and
     associated with the padded model (`ModelScan._nearest`, ±1 beam): its squared distance to
@@ -472,35 +450,30 @@ def _line_term(
     c, s, x0, y0 = pose[0], pose[1], pose[2], pose[3]
     x = c * x_s - s * y_s + x0
     y = s * x_s + c * y_s + y0
-    b, d2 = _nearest_slot(px, py, geometry, n, 1, x, y)
-    nx, ny = pnx[b], pny[b]
-    e = nx * (x - px[b]) + ny * (y - py[b])
+    b, d2 = _nearest_slot(padded, geometry, 1, x, y)
+    nx, ny = padded[2, b], padded[3, b]
+    e = nx * (x - padded[0, b]) + ny * (y - padded[1, b])
     return d2, e, nx, ny, ny * (x - x0) - nx * (y - y0)
 
 
 @njit(cache=True, nogil=True)
 def _gated_line_terms(
     pose: F64,
-    sx: F64,
-    sy: F64,
-    px: F64,
-    py: F64,
-    pnx: F64,
-    pny: F64,
+    scene: F64,
+    padded: F64,
     geometry: F64,
-    n: int,
     gate: float,
     dist: F64,
     e: F64,
     J: F64,
 ) -> tuple[int, int]:
-    """`_line_term` of every scene point: of those within ``gate`` of their model point, in
+    """`_line_term` of every scene point ((2, N), sensor frame): of those within ``gate`` of their model point, in
     order, the distance, residual and Jacobian go to the first rows of ``dist``, ``e``, ``J``.
     Returns the overlap (points with a model point) and how many rows were written."""
     overlap = 0
     m = 0
-    for k in range(len(sx)):
-        d2, ek, j0, j1, j2 = _line_term(pose, sx[k], sy[k], px, py, pnx, pny, geometry, n)
+    for k in range(scene.shape[1]):
+        d2, ek, j0, j1, j2 = _line_term(pose, scene[0, k], scene[1, k], padded, geometry)
         if d2 < _FAR_D2:
             overlap += 1
         d = math.sqrt(d2)
@@ -514,14 +487,9 @@ def _gated_line_terms(
 @njit(cache=True, nogil=True)
 def _huber_normal_equations(
     pose: F64,
-    sx: F64,
-    sy: F64,
-    px: F64,
-    py: F64,
-    pnx: F64,
-    pny: F64,
+    scene: F64,
+    padded: F64,
     geometry: F64,
-    n: int,
     gate: float,
     huber: float,
     H: F64,
@@ -531,8 +499,8 @@ def _huber_normal_equations(
     (`_line_term`; Huber weights W, threshold ``huber``) to ``H`` (3, 3) and ``g`` (3,).
     Returns how many points took part."""
     m = 0
-    for k in range(len(sx)):
-        d2, e, j0, j1, j2 = _line_term(pose, sx[k], sy[k], px, py, pnx, pny, geometry, n)
+    for k in range(scene.shape[1]):
+        d2, e, j0, j1, j2 = _line_term(pose, scene[0, k], scene[1, k], padded, geometry)
         if not math.sqrt(d2) < gate:
             continue
         ae = abs(e)
@@ -593,8 +561,7 @@ def icp_point_to_line(
     gate = max_distance
     cost = _Objective(
         model,
-        np.ascontiguousarray(scene[:, 0], np.float64),
-        np.ascontiguousarray(scene[:, 1], np.float64),
+        np.ascontiguousarray(scene.T, np.float64),
         pred,
         P,
         huber,
