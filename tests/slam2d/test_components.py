@@ -249,13 +249,18 @@ def test_association_is_the_nearest_of_the_neighbouring_model_beams() -> None:
         model.associate(queries, 3)
 
 
-def test_the_known_prefilter_never_drops_a_valid_sample() -> None:
-    grid = _grid_from(np.array([6.0, 1.5, 0.3]))
-    rng = np.random.default_rng(2)
+def _points_around(grid: TsdGrid, margin: float, n: int, *, seed: int) -> np.ndarray:
+    """``n`` uniform random points over the grid's extent and ``margin`` m beyond it."""
     x0, y0 = grid.origin
     rows, cols = grid.shape
     c = grid.cell_size
-    xy = rng.uniform([x0 - 1, y0 - 1], [x0 + cols * c + 1, y0 + rows * c + 1], (200_000, 2))
+    lo, hi = [x0 - margin, y0 - margin], [x0 + cols * c + margin, y0 + rows * c + margin]
+    return np.random.default_rng(seed).uniform(lo, hi, (n, 2))
+
+
+def test_the_known_prefilter_never_drops_a_valid_sample() -> None:
+    grid = _grid_from(np.array([6.0, 1.5, 0.3]))
+    xy = _points_around(grid, 1.0, 200_000, seed=2)
     _, valid = grid.sample(xy)
     maybe = grid.weight_at(xy) > 0
     assert valid.sum() > 1000
@@ -269,11 +274,10 @@ def test_sampling_agrees_with_a_direct_bilinear_reference() -> None:
     the cell containing it, and central differences one cell apart; NaN and far-off points are
     not valid."""
     grid = _grid_from(np.array([6.0, 1.5, 0.3]))
-    rng = np.random.default_rng(4)
     x0, y0 = grid.origin
     rows, cols = grid.shape
     c = grid.cell_size
-    xy = rng.uniform([x0 - 0.2, y0 - 0.2], [x0 + cols * c + 0.2, y0 + rows * c + 0.2], (50_000, 2))
+    xy = _points_around(grid, 0.2, 50_000, seed=4)
     near = np.flatnonzero(grid.weight_at(xy) > 0)  # most of the grid is unknown
     xy = np.concatenate([xy[:5000], xy[near], [[np.nan, 1.0], [1.0, np.inf], [1e30, -1e30]]])
 
