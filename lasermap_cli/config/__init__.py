@@ -2,6 +2,6 @@
 
 from __future__ import annotations
 
-from lasermap_cli.config.base import StageConfig, load_config, load_yaml_with_lines
+from lasermap_cli.config.base import StageConfig, load_config, load_yaml_with_lines, params_from
 
-__all__ = ["StageConfig", "load_config", "load_yaml_with_lines"]
+__all__ = ["StageConfig", "load_config", "load_yaml_with_lines", "params_from"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 from typing import Any, TypeVar
@@ -11,15 +12,44 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from lasermap_cli.errors import ConfigError
 
-__all__ = ["StageConfig", "load_config", "load_yaml_with_lines"]
+__all__ = ["StageConfig", "load_config", "load_yaml_with_lines", "params_from"]
 
 ConfigT = TypeVar("ConfigT", bound="StageConfig")
+ParamsT = TypeVar("ParamsT")
 
 
 class StageConfig(BaseModel):
     """Base of every stage's parameters: unknown keys are errors, values are validated."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def params_from(config: BaseModel, params: type[ParamsT], **overrides: Any) -> ParamsT:
+    """The algorithm's parameters (a frozen dataclass) from the same-named fields of ``config``.
+
+    The one way a stage hands its configuration to an algorithm: algorithms take a small typed
+    parameters dataclass and never see the pydantic model, the stage's own fields (output
+    resolution, gating, figure sizes) stay with the stage. Every field of ``params`` must exist
+    in ``config`` (or in ``overrides``), so a parameter renamed on one side fails loudly here
+    instead of silently keeping its default.
+    """
+    if not dataclasses.is_dataclass(params):
+        raise TypeError(f"{params.__name__} is not a dataclass")
+    values: dict[str, Any] = {}
+    missing: list[str] = []
+    for f in dataclasses.fields(params):
+        if f.name in overrides:
+            values[f.name] = overrides[f.name]
+        elif f.name in type(config).model_fields:
+            values[f.name] = getattr(config, f.name)
+        else:
+            missing.append(f.name)
+    if missing:
+        raise TypeError(f"{type(config).__name__} lacks {', '.join(missing)} of {params.__name__}")
+    unknown = set(overrides) - {f.name for f in dataclasses.fields(params)}
+    if unknown:
+        raise TypeError(f"{params.__name__} has no field {', '.join(sorted(unknown))}")
+    return params(**values)
 
 
 def _lines(node: yaml.Node, prefix: tuple[str, ...], out: dict[tuple[str, ...], int]) -> None:
