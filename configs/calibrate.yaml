@@ -24,9 +24,7 @@ max_queries: 10000       # query points, fixed for the whole run
 max_neighbours: 32       # pairs kept per query (a random subset of those in the radius, weighted)
 reference_voxel_factor: 1.0  # candidates: one point per (factor·σ voxel, min_dt time block)
 pool_points: 1500000     # scanner points (random subset of the log) the calibration uses
-min_range: 0.5           # drop returns nearer than this, m
-max_range: 60.0          # drop returns farther than this, m
-blind_sectors_deg: []    # azimuth intervals dropped, as for unwind, deg
+                         # (the range gates and blind sectors are configs/gating.yaml)
 
 # --- Powell
 xtol: 0.02               # in steps of 1 cm / 0.5° / 2 ms at the finest σ (scaled up with σ)

@@ -2,9 +2,7 @@
 # Use with `lasermap refine LOG --trajectory T.tum --rig rig.yaml -o OUT --config configs/refine.yaml`;
 # a file naming only some keys overrides just those.
 
-# --- points
-min_range: 0.5           # drop scanner points nearer than this, m (the person carrying the rig)
-max_range: 60.0          # drop scanner points farther than this, m
+# --- points (the range gates and blind sectors are configs/gating.yaml)
 min_separation: 1.5      # pairs only between points recorded this far apart, s: points of the
                          # same sweep share the same pose error and tell nothing; the head's
                          # return sweep (well under one 6 s period later) already sees the same

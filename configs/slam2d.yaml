@@ -65,6 +65,8 @@ use_odometry: true       # when the log has wheel odometry (one nav_msgs/Odometr
                          # odom → base_link), predict each scan with its motion instead of constant
                          # velocity; still only ICP's prior, so the scans correct slip and scale.
                          # A log without odometry is tracked as before
+odometry_topic: null     # the nav_msgs/Odometry topic of that prior (null: the log's only one,
+                         # else /tf odom → base_link); `lasermap run --odometry-topic T` sets it
 
 # --- submaps and loop closure (pose graph, Levenberg-Marquardt)
 submap_scans: 100        # scans per submap; each scan goes into the two youngest submaps

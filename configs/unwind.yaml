@@ -2,11 +2,9 @@
 # Use with `lasermap unwind LOG --trajectory T.tum -o cloud_unwound.laz --config configs/unwind.yaml`;
 # a file naming only some keys overrides just those.
 
-# --- gating (in the scanner frame)
-min_range: 0.5           # drop returns nearer than this, m: the person carrying the rig
-max_range: 80.0          # drop returns farther than this, m
-blind_sectors_deg: []    # azimuth intervals [start, end], deg from +x towards +y in the scanner
-                         # frame, dropped (the carrier's body), e.g. [[150, -150]] (wraps ±180)
+# --- the sensor's mount (the range gates and blind sectors are configs/gating.yaml)
+rig: prior               # prior: the rig file, else the log's tf; calibrated: OUT/rig.yaml written
+                         # by a calibrate stage before this one (pipelines only)
 
 # --- interpolation and streaming
 pose_grid_dt: 0.002      # the trajectory (Slerp + linear) is sampled every this many s; a point

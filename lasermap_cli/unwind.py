@@ -23,7 +23,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
@@ -31,8 +31,11 @@ from numpy.typing import NDArray
 
 from lasermap_cli.cloud import Cloud
 from lasermap_cli.errors import StageError
+from lasermap_cli.geometry.gating import Gating, gate_mask
+from lasermap_cli.geometry.se3 import rotate_about_axis
 from lasermap_cli.geometry.trajectory import Trajectory
-from lasermap_cli.io.records import JointStateSample, LaserScan, PointSlice
+from lasermap_cli.io.records import LaserScan, PointSlice
+from lasermap_cli.io.sensors import JointMotion, JointTrack, ResolvedScanner
 
 __all__ = [
     "ActuatedMount",
@@ -42,6 +45,7 @@ __all__ = [
     "UnwindStats",
     "gate_mask",
     "rotate_about_axis",
+    "to_mount_frame",
     "unwind_actuated_points",
     "unwind_actuated_scans",
     "unwind_points",
@@ -52,21 +56,6 @@ logger = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
 ProgressCallback = Callable[[int], None]
-
-
-@dataclass(frozen=True)
-class Gating:
-    """Which scanner-frame points to keep.
-
-    min_range / max_range: metres from the sensor origin (a minimum range also removes the
-    person carrying the rig); blind_sectors_deg: azimuth intervals ``(start, end)`` in degrees,
-    measured in the sensor frame's xy plane from +x towards +y, ``start > end`` wraps through
-    ±180°; points inside any interval are dropped (the carrier's body).
-    """
-
-    min_range: float = 0.0
-    max_range: float = math.inf
-    blind_sectors_deg: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass
@@ -90,32 +79,6 @@ class UnwindStats:
             "dropped_blind_sector": self.dropped_blind_sector,
             "dropped_outside_trajectory": self.dropped_outside_trajectory,
         }
-
-
-def gate_mask(xyz_sensor: F64, gating: Gating) -> tuple[NDArray[np.bool_], int, int]:
-    """Keep-mask of sensor-frame points by range and blind sector; also the two drop counts."""
-    xyz_sensor = np.asarray(xyz_sensor)
-    r2 = np.einsum("ij,ij->i", xyz_sensor, xyz_sensor)
-    keep = np.ones(len(xyz_sensor), dtype=bool)
-    if gating.min_range > 0.0:
-        keep &= r2 >= gating.min_range**2
-    if math.isfinite(gating.max_range):
-        keep &= r2 <= gating.max_range**2
-    dropped_range = len(keep) - int(np.count_nonzero(keep))
-    dropped_blind = 0
-    if gating.blind_sectors_deg:
-        azimuth = np.degrees(np.arctan2(xyz_sensor[:, 1], xyz_sensor[:, 0]))
-        blind = np.zeros(len(keep), dtype=bool)
-        for start, end in gating.blind_sectors_deg:
-            s = (start + 180.0) % 360.0 - 180.0
-            e = (end + 180.0) % 360.0 - 180.0
-            if s <= e:
-                blind |= (azimuth >= s) & (azimuth <= e)
-            else:
-                blind |= (azimuth >= s) | (azimuth <= e)
-        dropped_blind = int(np.count_nonzero(keep & blind))
-        keep &= ~blind
-    return keep, dropped_range, dropped_blind
 
 
 @dataclass(frozen=True)
@@ -411,41 +374,32 @@ def unwind_slices(
 # --------------------------------------------------------------------------- actuated lidar
 
 
-@dataclass(frozen=True)
-class JointTrack:
-    """One joint's position over time (rad, unwrapped), interpolated linearly."""
+def to_mount_frame(
+    scanner: ResolvedScanner, xyz_sensor: F64, times: F64
+) -> tuple[F64, NDArray[np.bool_]]:
+    """Sensor-frame points into the mount frame, and which of them the motion covers.
 
-    times: F64
-    positions: F64
-
-    @classmethod
-    def from_samples(cls, samples: Iterable[JointStateSample], joint: str) -> JointTrack:
-        times: list[float] = []
-        positions: list[float] = []
-        for s in samples:
-            if joint in s.names:
-                times.append(s.stamp)
-                positions.append(float(s.positions[s.names.index(joint)]))
-        if not times:
-            raise StageError(f"no joint state carries the joint '{joint}'")
-        t = np.asarray(times, dtype=np.float64)
-        order = np.argsort(t, kind="stable")
-        t, p = t[order], np.asarray(positions, dtype=np.float64)[order]
-        unique = np.concatenate([[True], np.diff(t) > 0])
-        # a spinning joint reports angles wrapped to ±π: unwrap before interpolating
-        return cls(t[unique], np.unwrap(p[unique]))
-
-    @property
-    def start(self) -> float:
-        return float(self.times[0])
-
-    @property
-    def end(self) -> float:
-        return float(self.times[-1])
-
-    def at(self, times: F64) -> F64:
-        """Joint angle at ``times`` (linear; times outside are clamped — callers drop them)."""
-        return np.interp(times, self.times, self.positions)
+    A PointCloud2 scanner's frame is its mount: the points as they are, all covered. An
+    actuated lidar's point goes through the motor at its time, ``M(t) · T_moving_laser · p``
+    (Rodrigues about the joint axis, or the tf link interpolated); points outside the motion's
+    samples are marked uncovered (their mount-frame position is then meaningless).
+    """
+    if scanner.motion is None:
+        return xyz_sensor, np.ones(len(xyz_sensor), dtype=bool)
+    motion = scanner.motion
+    t = np.asarray(times, dtype=np.float64)
+    inside = (t >= motion.start) & (t <= motion.end)
+    T = np.eye(4) if scanner.T_moving_laser is None else scanner.T_moving_laser
+    p_moving = np.asarray(xyz_sensor, np.float64) @ T[:3, :3].T + T[:3, 3]
+    if isinstance(motion, JointMotion):
+        return rotate_about_axis(p_moving, np.asarray(motion.axis), motion.track.at(t)), inside
+    out = np.empty_like(p_moving)
+    block = 65536  # (block, 4, 4) interpolated transforms at a time
+    for a in range(0, len(t), block):
+        M = motion.matrices(t[a : a + block])
+        out[a : a + block] = np.einsum("nij,nj->ni", M[:, :3, :3], p_moving[a : a + block])
+        out[a : a + block] += M[:, :3, 3]
+    return out, inside
 
 
 @dataclass(frozen=True)
@@ -460,21 +414,7 @@ class ActuatedMount:
     T_base_tiltbase: F64
     axis: tuple[float, float, float]
     T_axis_laser: F64
-    joint: str = "tilt_joint"
     angle_offset: float = 0.0
-    extra: dict[str, object] = field(default_factory=dict)
-
-
-def rotate_about_axis(points: F64, axis: F64, angles: F64) -> F64:
-    """Rodrigues: rotate each point (N, 3) about the unit ``axis`` by its own angle (rad)."""
-    k = np.asarray(axis, dtype=np.float64)
-    k = k / np.linalg.norm(k)
-    c = np.cos(angles)[:, None]
-    s = np.sin(angles)[:, None]
-    kxp = np.cross(k, points)
-    kdp = (points @ k)[:, None]
-    out: F64 = points * c + kxp * s + k[None, :] * kdp * (1.0 - c)
-    return out
 
 
 def unwind_actuated_points(

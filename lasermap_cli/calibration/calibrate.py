@@ -63,6 +63,7 @@ from lasermap_cli.unwind import PoseGrid
 
 __all__ = [
     "MOUNT_PARAMETERS",
+    "CalibrationParams",
     "CalibrationResult",
     "MountProblem",
     "StageRecord",
@@ -381,30 +382,9 @@ def _bounds(
     return out
 
 
-def calibrate_mount(
-    problem: MountProblem,
-    *,
-    parameters: Sequence[str] = ("x", "y", "z", "roll", "pitch", "yaw"),
-    sigmas: Sequence[float] = (0.2, 0.08, 0.03, 0.015),
-    translation_sigma_max: float = 0.05,
-    radius_factor: float = 3.0,
-    min_dt: float = 1.0,
-    query_voxel: float = 0.05,
-    max_queries: int = 10000,
-    max_neighbours: int = 32,
-    reference_voxel_factor: float = 1.0,
-    xtol: float = 0.02,
-    ftol: float = 1e-6,
-    max_rounds: int = 4,
-    move_tolerance: float = 0.2,
-    max_evaluations: int = 3000,
-    limits: dict[str, float] | None = None,
-    weak_ratio: float = 0.05,
-    hold_weak: bool = True,
-    seed: int = 0,
-    progress: Callable[[int], None] | None = None,
-) -> CalibrationResult:
-    """Calibrate one mount by minimising the closest-point RQE (module docstring).
+@dataclass(frozen=True)
+class CalibrationParams:
+    """Plain parameters of `calibrate_mount` (the stage builds them from `CalibrateConfig`).
 
     parameters: which of `MOUNT_PARAMETERS` to estimate; sigmas: the coarse-to-fine kernel
     schedule in metres (radius = ``radius_factor``·σ); translation_sigma_max: translations and
@@ -416,10 +396,53 @@ def calibrate_mount(
     block); xtol / ftol: Powell's tolerances in its scaled units (1 = 1 cm / 0.5° / 2 ms) at the
     finest σ (coarser stages scale xtol with σ) and relative in H; a stage is repeated with
     fresh pairs (at most ``max_rounds`` times) until a round moves the points by less than
-    ``move_tolerance``·σ (99th percentile); limits: largest |delta| per kind ({"translation":
-    m, "rotation": deg, "time": s}); weak_ratio: threshold of the weak-direction test.
-    ``progress`` is called with the evaluations done.
+    ``move_tolerance``·σ (99th percentile); max_translation / max_rotation_deg /
+    max_time_offset: largest |delta| per kind (m, deg, s); weak_ratio: threshold of the
+    weak-direction test; max_evaluations: the budget of entropy evaluations.
     """
+
+    parameters: tuple[str, ...] = ("x", "y", "z", "roll", "pitch", "yaw")
+    sigmas: tuple[float, ...] = (0.2, 0.08, 0.03, 0.015)
+    translation_sigma_max: float = 0.05
+    radius_factor: float = 3.0
+    min_dt: float = 1.0
+    query_voxel: float = 0.05
+    max_queries: int = 10000
+    max_neighbours: int = 32
+    reference_voxel_factor: float = 1.0
+    xtol: float = 0.02
+    ftol: float = 1e-6
+    max_rounds: int = 4
+    move_tolerance: float = 0.2
+    max_evaluations: int = 3000
+    max_translation: float = 0.25
+    max_rotation_deg: float = 10.0
+    max_time_offset: float = 0.05
+    weak_ratio: float = 0.05
+    hold_weak: bool = True
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        # lists from a config become tuples (the dataclass is frozen and hashable)
+        object.__setattr__(self, "parameters", tuple(self.parameters))
+        object.__setattr__(self, "sigmas", tuple(self.sigmas))
+
+
+def calibrate_mount(
+    problem: MountProblem,
+    params: CalibrationParams = CalibrationParams(),
+    *,
+    progress: Callable[[int], None] | None = None,
+) -> CalibrationResult:
+    """Calibrate one mount by minimising the closest-point RQE (module docstring; the
+    parameters are `CalibrationParams`'). ``progress`` is called with the evaluations done."""
+    parameters, sigmas = params.parameters, params.sigmas
+    translation_sigma_max, radius_factor = params.translation_sigma_max, params.radius_factor
+    min_dt, query_voxel, max_queries = params.min_dt, params.query_voxel, params.max_queries
+    max_neighbours, reference_voxel_factor = params.max_neighbours, params.reference_voxel_factor
+    xtol, ftol, max_rounds = params.xtol, params.ftol, params.max_rounds
+    move_tolerance, max_evaluations = params.move_tolerance, params.max_evaluations
+    weak_ratio, hold_weak, seed = params.weak_ratio, params.hold_weak, params.seed
     t_start = time.perf_counter()
     unknown = [p for p in parameters if p not in MOUNT_PARAMETERS]
     if unknown:
@@ -433,10 +456,14 @@ def calibrate_mount(
         raise StageError(f"too few points to calibrate ({len(problem.points)})")
     if not sigmas:
         raise StageError("the σ schedule is empty")
-    lim = {"translation": 0.25, "rotation": 10.0, "time": 0.05, **(limits or {})}
-    params = tuple(p for p in _ORDER if p in parameters)
+    lim = {
+        "translation": params.max_translation,
+        "rotation": params.max_rotation_deg,
+        "time": params.max_time_offset,
+    }
+    names = tuple(p for p in _ORDER if p in parameters)
     rng = np.random.default_rng(seed)
-    values: dict[str, float] = dict.fromkeys(params, 0.0)
+    values: dict[str, float] = dict.fromkeys(names, 0.0)
     finest = min(sigmas)
 
     xyz0 = map_points(problem, values)
@@ -477,7 +504,7 @@ def calibrate_mount(
 
     for sigma in sigmas:
         t_stage = time.perf_counter()
-        active = [p for p in params if enters(p, sigma)]
+        active = [p for p in names if enters(p, sigma)]
         if not active:
             continue
         # weak-direction test for the parameters entering now: curvature of H at the current
@@ -577,13 +604,13 @@ def calibrate_mount(
             f"{weak_ratio:g}× the strongest of its kind, i.e. unobservable from this survey): "
             + ", ".join(held)
         )
-    free_all = tuple(p for p in params if p not in held)
+    free_all = tuple(p for p in names if p not in held)
     T_final, shift = apply_parameters(problem.T_init, values)
     return CalibrationResult(
         T_init=np.asarray(problem.T_init, dtype=np.float64),
         T_final=T_final,
         time_offset=shift,
-        parameters=params,
+        parameters=names,
         free=free_all,
         held=tuple(held),
         values_final=values,

@@ -15,6 +15,7 @@ from lasermap_cli.errors import ConfigError
 __all__ = ["StageConfig", "load_config", "load_yaml_with_lines", "params_from"]
 
 ConfigT = TypeVar("ConfigT", bound="StageConfig")
+ModelT = TypeVar("ModelT", bound=BaseModel)
 ParamsT = TypeVar("ParamsT")
 
 
@@ -24,29 +25,36 @@ class StageConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-def params_from(config: BaseModel, params: type[ParamsT], **overrides: Any) -> ParamsT:
+def params_from(
+    config: BaseModel, params: type[ParamsT], *, prefix: str = "", **overrides: Any
+) -> ParamsT:
     """The algorithm's parameters (a frozen dataclass) from the same-named fields of ``config``.
 
     The one way a stage hands its configuration to an algorithm: algorithms take a small typed
-    parameters dataclass and never see the pydantic model, the stage's own fields (output
-    resolution, gating, figure sizes) stay with the stage. Every field of ``params`` must exist
-    in ``config`` (or in ``overrides``), so a parameter renamed on one side fails loudly here
-    instead of silently keeping its default.
+    parameters dataclass and never see the pydantic model; the stage's own fields (output
+    resolution, figure sizes) stay with the stage. A field ``f`` is taken from ``prefix + f``
+    when the config has it (``dynamic_voxel`` → ``voxel``), else from ``f``, unless
+    ``overrides`` names it. Every field of ``params`` must be found, so a parameter renamed on
+    one side fails loudly here instead of silently keeping its default.
     """
     if not dataclasses.is_dataclass(params):
         raise TypeError(f"{params.__name__} is not a dataclass")
+    names = [f.name for f in dataclasses.fields(params)]
+    fields = type(config).model_fields
     values: dict[str, Any] = {}
     missing: list[str] = []
-    for f in dataclasses.fields(params):
-        if f.name in overrides:
-            values[f.name] = overrides[f.name]
-        elif f.name in type(config).model_fields:
-            values[f.name] = getattr(config, f.name)
+    for name in names:
+        if name in overrides:
+            values[name] = overrides[name]
+        elif prefix and prefix + name in fields:
+            values[name] = getattr(config, prefix + name)
+        elif name in fields:
+            values[name] = getattr(config, name)
         else:
-            missing.append(f.name)
+            missing.append(name)
     if missing:
         raise TypeError(f"{type(config).__name__} lacks {', '.join(missing)} of {params.__name__}")
-    unknown = set(overrides) - {f.name for f in dataclasses.fields(params)}
+    unknown = set(overrides) - set(names)
     if unknown:
         raise TypeError(f"{params.__name__} has no field {', '.join(sorted(unknown))}")
     return params(**values)
@@ -61,12 +69,12 @@ def _lines(node: yaml.Node, prefix: tuple[str, ...], out: dict[tuple[str, ...], 
 
 
 def load_yaml_with_lines(
-    path: str | os.PathLike[str],
+    path: str | os.PathLike[str], *, what: str = "configuration file"
 ) -> tuple[dict[str, Any], dict[tuple[str, ...], int]]:
     """Parse a YAML mapping and return it with the line number of every key path."""
     path = Path(path)
     if not path.is_file():
-        raise ConfigError(f"configuration file not found: {path}")
+        raise ConfigError(f"{what} not found: {path}")
     text = path.read_text()
     try:
         data = yaml.safe_load(text) or {}
@@ -85,15 +93,28 @@ def load_yaml_with_lines(
     return data, lines
 
 
+def _fields_at(model: type[BaseModel], loc: tuple[str, ...]) -> list[str]:
+    """The field names of the (nested) model at ``loc`` (the enclosing model's when unknown)."""
+    for part in loc:
+        annotation = model.model_fields[part].annotation if part in model.model_fields else None
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            model = annotation
+        else:
+            break
+    return list(model.model_fields)
+
+
 def validate(
-    model: type[ConfigT],
+    model: type[ModelT],
     data: dict[str, Any],
     *,
     source: str,
     lines: dict[tuple[str, ...], int] | None = None,
     prefix: tuple[str, ...] = (),
-) -> ConfigT:
-    """Validate ``data`` against ``model``; the first problem becomes a one-line `ConfigError`."""
+    noun: str = "parameter",
+) -> ModelT:
+    """Validate ``data`` against ``model``; the first problem becomes a one-line `ConfigError`
+    naming the source, the line (when ``lines`` has it) and the key."""
     try:
         return model.model_validate(data)
     except ValidationError as err:
@@ -103,10 +124,10 @@ def validate(
         line = (lines or {}).get((*prefix, *loc))
         where = f"{source}:{line}" if line else source
         if first["type"] == "extra_forbidden":
-            known = ", ".join(sorted(model.model_fields))
-            message = f"unknown parameter '{key}' (known: {known})"
+            known = ", ".join(sorted(_fields_at(model, loc[:-1])))
+            message = f"unknown {noun} '{key}' (known: {known})"
         else:
-            message = f"'{key}': {first['msg']}"
+            message = f"'{key}': {first['msg'].removeprefix('Value error, ')}"
         raise ConfigError(f"{where}: {message}") from err
 
 

@@ -56,11 +56,6 @@ class CalibrateConfig(StageConfig):
     pool_points: int = Field(
         1_500_000, ge=1000, description="scanner points (random subset) the calibration uses"
     )
-    min_range: float = Field(0.5, ge=0, description="drop returns nearer than this, m")
-    max_range: float = Field(60.0, gt=0, description="drop returns farther than this, m")
-    blind_sectors_deg: list[tuple[float, float]] = Field(
-        default_factory=list, description="azimuth intervals dropped (as for unwind), deg"
-    )
     seed: int = Field(0, description="seed of the random choices (pool, queries, pairs)")
 
     @field_validator("parameters")

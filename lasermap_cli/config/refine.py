@@ -14,9 +14,7 @@ __all__ = ["RefineConfig"]
 class RefineConfig(StageConfig):
     """Sections + LUM, the semi-rigid solve over every slice pose, robust weights, the floor."""
 
-    # points
-    min_range: float = Field(0.5, ge=0, description="drop scanner points nearer than this, m")
-    max_range: float = Field(60.0, gt=0, description="drop scanner points farther than this, m")
+    # points (the range gates and blind sectors are the pipeline's `gating`)
     min_separation: float = Field(
         1.5, gt=0, description="pairs only between points this far apart in time, s"
     )

@@ -91,6 +91,11 @@ class Slam2dConfig(StageConfig):
     use_odometry: bool = Field(
         True, description="predict with the log's wheel odometry (Odometry topic or /tf odom)"
     )
+    odometry_topic: str | None = Field(
+        None,
+        description="nav_msgs/Odometry topic of the prior (null: the log's only one, else /tf "
+        "odom → base_link); naming one uses it even with use_odometry false",
+    )
     # submaps and loop closure
     submap_scans: int = Field(100, ge=5, description="scans per submap (each scan goes into two)")
     loop_closure: bool = Field(True, description="search, verify and close loops between submaps")

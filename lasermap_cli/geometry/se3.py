@@ -12,9 +12,11 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 __all__ = [
+    "axis_rotation_matrices",
     "compose",
     "from_rotation_translation",
     "invert",
+    "rotate_about_axis",
     "rotation_to_rpy_deg",
     "rpy_deg_to_rotation",
     "to_rotation_translation",
@@ -79,3 +81,26 @@ def rpy_deg_to_rotation(rpy_deg: ArrayLike) -> Rotation:
 def rotation_to_rpy_deg(rotation: Rotation) -> F64:
     """Roll, pitch, yaw in degrees (extrinsic x, y, z) of a rotation."""
     return np.asarray(rotation.as_euler("xyz", degrees=True), dtype=np.float64)
+
+
+def rotate_about_axis(points: F64, axis: ArrayLike, angles: F64) -> F64:
+    """Rodrigues: rotate each point (N, 3) about the unit ``axis`` by its own angle (rad)."""
+    k = np.asarray(axis, dtype=np.float64)
+    k = k / np.linalg.norm(k)
+    c = np.cos(angles)[:, None]
+    s = np.sin(angles)[:, None]
+    kxp = np.cross(k, points)
+    kdp = (points @ k)[:, None]
+    out: F64 = points * c + kxp * s + k[None, :] * kdp * (1.0 - c)
+    return out
+
+
+def axis_rotation_matrices(axis: ArrayLike, angles: ArrayLike) -> F64:
+    """(N, 4, 4) rotations about the unit ``axis`` (through the origin) by ``angles`` (rad)."""
+    a = np.asarray(angles, dtype=np.float64).reshape(-1)
+    k = np.asarray(axis, dtype=np.float64)
+    k = k / np.linalg.norm(k)
+    T = np.zeros((len(a), 4, 4))
+    T[:, :3, :3] = Rotation.from_rotvec(a[:, None] * k[None, :]).as_matrix()
+    T[:, 3, 3] = 1.0
+    return T

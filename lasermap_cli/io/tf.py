@@ -108,6 +108,31 @@ class TransformBuffer:
             out[key] = (len(dyn.stamps), traj.start, traj.end)
         return out
 
+    def parent(self, frame: str) -> str | None:
+        """The frame's parent in the tree (None for a root or an unknown frame)."""
+        return self._parent.get(frame)
+
+    def children(self, frame: str) -> list[str]:
+        """The frames whose parent is ``frame``, sorted."""
+        return sorted(c for c, p in self._parent.items() if p == frame)
+
+    def root(self, frame: str) -> str:
+        """The root of the tree that holds ``frame`` (the frame itself when unknown)."""
+        return self._ancestors(frame)[-1]
+
+    def edges_down(self, ancestor: str, descendant: str) -> list[tuple[str, str]]:
+        """(parent, child) edges from ``ancestor`` down to ``descendant``, in that order;
+        `LogError` when ``ancestor`` is not an ancestor of ``descendant``."""
+        chain = self._ancestors(descendant)
+        if ancestor not in chain:
+            raise LogError(f"tf: {ancestor!r} is not an ancestor of {descendant!r}")
+        chain = chain[: chain.index(ancestor) + 1]
+        return [(chain[i + 1], chain[i]) for i in reversed(range(len(chain) - 1))]
+
+    def is_dynamic_edge(self, parent: str, child: str) -> bool:
+        """True when (parent, child) is an edge with samples on /tf."""
+        return (parent, child) in self._dynamic
+
     def is_static(self, target: str, source: str) -> bool:
         """True when every edge between ``target`` and ``source`` is static."""
         up, down = self._path(target, source)

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from lasermap_cli.maps.raycast import segment_cells_batched
 
 __all__ = [
+    "DynamicParams",
     "DynamicRemoval",
     "crop_mask",
     "dynamic_points",
@@ -85,18 +86,25 @@ class DynamicRemoval:
     cells_traversed: int
 
 
+@dataclass(frozen=True)
+class DynamicParams:
+    """Parameters of `dynamic_points` (its docstring says what each does; m, s)."""
+
+    voxel: float = 0.2
+    min_time_gap: float = 2.0
+    ray_margin: float = 0.3
+    ray_fraction: float = 0.1
+    ray_step: int = 1
+    ratio: float = 1.0
+    min_passes: int = 2
+
+
 def dynamic_points(
     xyz: F64,
     times: F64,
     origins: F64,
+    params: DynamicParams = DynamicParams(),
     *,
-    voxel: float = 0.2,
-    min_time_gap: float = 2.0,
-    ray_margin: float = 0.3,
-    ray_fraction: float = 0.1,
-    ray_step: int = 1,
-    ratio: float = 1.0,
-    min_passes: int = 2,
     progress: Callable[[int], None] | None = None,
 ) -> DynamicRemoval:
     """Points in voxels that other passes observed as free (people walking by).
@@ -111,6 +119,9 @@ def dynamic_points(
     when those passes number at least ``min_passes`` and exceed ``ratio`` × its hit count; all
     its points are dropped.
     """
+    voxel, min_time_gap, ray_margin = params.voxel, params.min_time_gap, params.ray_margin
+    ray_fraction, ray_step, ratio = params.ray_fraction, params.ray_step, params.ratio
+    min_passes = params.min_passes
     xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
     n = len(xyz)
     if n == 0:

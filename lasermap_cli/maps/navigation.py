@@ -27,10 +27,26 @@ from numpy.typing import NDArray
 
 from lasermap_cli.maps.raycast import cells_bound_2d, walk_cells_2d
 
-__all__ = ["NavigationMap", "estimate_floor_height", "navigation_map"]
+__all__ = ["NavigationMap", "NavigationParams", "estimate_floor_height", "navigation_map"]
 
 F64 = NDArray[np.float64]
 UNKNOWN, FREE, OCCUPIED = -1, 0, 100
+
+
+@dataclass(frozen=True)
+class NavigationParams:
+    """The robot and the floor (see the module docstring): cell size, heights and tolerances in
+    metres, ``floor_height`` None to estimate it, the floor window in cells, and the fewest band
+    points that make an obstacle."""
+
+    resolution: float = 0.05
+    robot_height: float = 1.0
+    step_height: float = 0.1
+    floor_height: float | None = None
+    floor_tolerance: float = 0.05
+    max_floor_step: float = 0.15
+    floor_window: int = 5
+    min_points: int = 2
 
 
 @dataclass(frozen=True)
@@ -81,15 +97,8 @@ def estimate_floor_height(xyz: F64, *, resolution: float = 0.25, bin_size: float
 
 def navigation_map(
     xyz: F64,
+    params: NavigationParams = NavigationParams(),
     *,
-    resolution: float = 0.05,
-    robot_height: float = 1.0,
-    step_height: float = 0.1,
-    floor_height: float | None = None,
-    floor_tolerance: float = 0.05,
-    max_floor_step: float = 0.15,
-    floor_window: int = 5,
-    min_points: int = 2,
     origins: F64 | None = None,
     bounds: tuple[float, float, float, float] | None = None,
     margin: float = 0.5,
@@ -101,6 +110,18 @@ def navigation_map(
     the band or on the floor.
     """
     from scipy.ndimage import minimum_filter
+
+    resolution, robot_height, step_height = (
+        params.resolution,
+        params.robot_height,
+        params.step_height,
+    )
+    floor_height, floor_tolerance = params.floor_height, params.floor_tolerance
+    max_floor_step, floor_window, min_points = (
+        params.max_floor_step,
+        params.floor_window,
+        params.min_points,
+    )
 
     xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
     floor = estimate_floor_height(xyz) if floor_height is None else float(floor_height)
