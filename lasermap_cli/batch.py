@@ -19,10 +19,11 @@ import os
 import re
 import threading
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any, Literal
 
@@ -433,6 +434,7 @@ def run_batch(
     executor: Executor = "local",
     scheduler: str | None = None,
     force: bool = False,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
     on_result: Callable[[SurveyResult], None] | None = None,
 ) -> list[SurveyResult]:
     """Run every survey into ``root/<name>/``, ``jobs`` at a time; results in input order.
@@ -443,7 +445,8 @@ def run_batch(
     `LasermapError` (or any exception) fails only that survey. ``executor`` ``"dask"`` submits to
     the cluster at ``scheduler`` (a ``tcp://host:port`` address; without one a local cluster of
     ``jobs`` worker processes is started). ``on_result`` is called as each survey finishes.
-    ``root/summary.json`` is rewritten after every survey.
+    ``root/summary.json`` is rewritten after every survey. ``overrides`` (parameters by section,
+    as `lasermap run --set`) are passed to ``work`` as its ``overrides`` keyword.
     """
     if work is None:
         from lasermap_cli.pipeline import run_survey
@@ -465,13 +468,16 @@ def run_batch(
     except OSError as err:
         raise InputError(f"cannot create {out_root}: {err.strerror or err}") from err
 
-    info = {
+    info: dict[str, Any] = {
         "root": str(out_root),
         "executor": executor,
         "scheduler": scheduler,
         "jobs": jobs,
         "work": f"{getattr(work, '__module__', '?')}.{getattr(work, '__qualname__', repr(work))}",
     }
+    if overrides:
+        info["overrides"] = {k: dict(v) for k, v in overrides.items()}
+        work = partial(work, overrides=overrides)  # picklable: a module-level function's partial
     results: dict[str, SurveyResult] = {}
     lock = threading.Lock()
     start = time.perf_counter()

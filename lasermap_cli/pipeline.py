@@ -1,17 +1,23 @@
 """The stage graph behind ``lasermap run``: declarative pipelines, resumable stages, one report.
 
 A pipeline file (``pipelines/*.yaml``) names its stages in order and the parameters that
-override each stage's defaults::
+override each stage's defaults, and optionally the 3D sensor's gates shared by every stage::
 
     description: profiler + self-rotating scanner
+    gating: {max_range: 60.0}
     stages:
-      slam2d: {}
-      unwind: {max_range: 60.0}
+      slam2d: {odometry_topic: /odom}
+      unwind: {}
 
-A stage is skipped when its recorded fingerprint (stage name, effective parameters, topics and the
-content of its inputs) matches and its outputs are still the files it wrote; ``force`` reruns.
-Every output is written atomically by the stage, and the fingerprint is recorded only after the
-stage completes, so an interrupted run resumes from the first incomplete stage.
+A stage is a function ``run(ctx: StageContext) -> section`` in ``lasermap_cli/stages/``; this
+module times it, prefixes its errors with its name and writes its section of report.json — for
+`lasermap run` and the single-stage commands alike (`execute`).
+
+A stage is skipped when its recorded fingerprint (stage name, effective parameters, gates,
+topics, rig and the content of its inputs) matches and its outputs are still the files it wrote;
+``force`` reruns. Every output is written atomically by the stage, and the fingerprint is
+recorded only after the stage completes, so an interrupted run resumes from the first incomplete
+stage.
 """
 
 from __future__ import annotations
@@ -21,58 +27,71 @@ import importlib
 import json
 import logging
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from lasermap_cli.config.base import StageConfig, load_yaml_with_lines, validate
+from lasermap_cli.config.gating import GatingConfig
 from lasermap_cli.errors import ConfigError, LasermapError, StageError
 from lasermap_cli.io.atomic import atomic_write_text
+from lasermap_cli.io.rig import read_rig
+from lasermap_cli.io.sensors import SensorOptions
 from lasermap_cli.progress import ProgressCallback, progress_bar
 from lasermap_cli.report import read_report, stage_clock, update_report
+from lasermap_cli.resources import pipelines_dir
 
 __all__ = [
     "DEFAULT_PIPELINE",
-    "PIPELINES_DIR",
     "STAGES",
+    "Overrides",
     "Pipeline",
+    "ProgressFactory",
+    "Section",
     "StageContext",
     "StageSpec",
+    "execute",
     "load_pipeline",
+    "parse_overrides",
     "run_pipeline",
     "run_survey",
 ]
 
 logger = logging.getLogger(__name__)
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-PIPELINES_DIR = REPO_ROOT / "pipelines"
 DEFAULT_PIPELINE = "backpack"
+#: the pipeline-level section of the 3D sensor's gates (beside the stages' sections)
+GATING = "gating"
 
 ProgressFactory = Callable[[str, "int | None", str], AbstractContextManager[ProgressCallback]]
+#: a stage's section of report.json (JSON values)
+Section = dict[str, Any]
+#: parameter overrides by section: {"slam2d": {"odometry_topic": "/odom"}, "gating": {...}}
+Overrides = Mapping[str, Mapping[str, Any]]
 
 
 @dataclass(frozen=True)
 class StageContext:
-    """What a stage gets: where the log is, where to write, its parameters and the CLI's choices."""
+    """What a stage gets: the log, where to write, its parameters, the 3D sensor's gates, the
+    user's sensor choices (rig file, topics) and how to show progress."""
 
     log: Path
     out_dir: Path
     config: StageConfig
-    rig: Path | None = None
-    profiler_topic: str | None = None
-    scanner_topic: str | None = None
+    sensors: SensorOptions = field(default_factory=SensorOptions)
+    gating: GatingConfig = field(default_factory=GatingConfig)
     progress: ProgressFactory = progress_bar
 
     def path(self, name: str) -> Path:
         return self.out_dir / name
 
 
-StageFunction = Callable[[StageContext], dict[str, Any]]
+StageFunction = Callable[[StageContext], Section]
 
 
 @dataclass(frozen=True)
@@ -85,6 +104,14 @@ class StageSpec:
     inputs: tuple[str, ...] = ()
     outputs: tuple[str, ...] = ()
     optional_inputs: tuple[str, ...] = ()
+    reads_sensor: bool = False  # the 3D sensor's gates are part of its fingerprint
+
+    def required_inputs(self, config: StageConfig) -> tuple[str, ...]:
+        """Files in OUT the stage needs with ``config`` (the unwind of a calibrated rig also
+        needs rig.yaml)."""
+        if getattr(config, "rig", None) == "calibrated":
+            return (*self.inputs, "rig.yaml")
+        return self.inputs
 
     def load_function(self) -> StageFunction:
         module, _, attr = self.function.partition(":")
@@ -112,6 +139,7 @@ STAGES: dict[str, StageSpec] = {
             "lasermap_cli.config.unwind:UnwindConfig",
             inputs=("trajectory_2d.tum",),
             outputs=("cloud_unwound.laz",),
+            reads_sensor=True,
         ),
         StageSpec(
             "calibrate",
@@ -119,6 +147,7 @@ STAGES: dict[str, StageSpec] = {
             "lasermap_cli.config.calibrate:CalibrateConfig",
             inputs=("trajectory_2d.tum",),
             outputs=("rig.yaml",),
+            reads_sensor=True,
         ),
         StageSpec(
             "refine",
@@ -127,6 +156,7 @@ STAGES: dict[str, StageSpec] = {
             inputs=("trajectory_2d.tum",),
             optional_inputs=("rig.yaml",),
             outputs=("trajectory.tum", "cloud.laz"),
+            reads_sensor=True,
         ),
         StageSpec(
             "export",
@@ -153,68 +183,113 @@ class Pipeline:
     description: str
     stages: tuple[str, ...]
     configs: dict[str, StageConfig] = field(default_factory=dict)
+    gating: GatingConfig = field(default_factory=GatingConfig)
 
     def effective_config(self) -> dict[str, Any]:
         return {
             "pipeline": self.name,
             "source": self.source,
             "description": self.description,
+            GATING: self.gating.model_dump(mode="json"),
             "stages": {name: self.configs[name].model_dump(mode="json") for name in self.stages},
         }
 
 
 def resolve_pipeline_path(pipeline: str | os.PathLike[str] | None) -> Path:
-    """A pipeline file from a path or a name in ``pipelines/`` (default: backpack)."""
+    """A pipeline file from a path or a name of the packaged pipelines (default: backpack)."""
     if pipeline is None:
         pipeline = DEFAULT_PIPELINE
     path = Path(pipeline)
     if path.is_file():
         return path
-    named = PIPELINES_DIR / f"{pipeline}.yaml"
+    folder = pipelines_dir()
+    named = folder / f"{pipeline}.yaml"
     if named.is_file():
         return named
-    known = ", ".join(sorted(p.stem for p in PIPELINES_DIR.glob("*.yaml"))) or "none"
+    known = ", ".join(sorted(p.stem for p in folder.glob("*.yaml"))) or "none"
     raise ConfigError(f"pipeline not found: {pipeline} (known pipelines: {known})")
 
 
-def load_pipeline(pipeline: str | os.PathLike[str] | None = None) -> Pipeline:
-    """Read and validate a pipeline file; unknown stages or parameters name their line."""
+def parse_overrides(assignments: list[str] | None) -> dict[str, dict[str, Any]]:
+    """``["slam2d.odometry_topic=/odom", "gating.max_range=60"]`` → overrides by section; each
+    value is read as YAML (``[x, y]``, ``60``, ``null``)."""
+    out: dict[str, dict[str, Any]] = {}
+    for text in assignments or []:
+        key, sep, value = text.partition("=")
+        section, dot, name = key.strip().partition(".")
+        if not sep or not dot or not section or not name:
+            raise ConfigError(
+                f"--set {text!r}: expected SECTION.KEY=VALUE, e.g. gating.max_range=60"
+            )
+        try:
+            out.setdefault(section, {})[name] = yaml.safe_load(value) if value.strip() else None
+        except yaml.YAMLError as err:
+            raise ConfigError(f"--set {text!r}: the value is not valid YAML") from err
+    return out
+
+
+def load_pipeline(
+    pipeline: str | os.PathLike[str] | None = None, overrides: Overrides | None = None
+) -> Pipeline:
+    """Read and validate a pipeline file, then apply ``overrides`` (e.g. from ``--set``);
+    unknown stages or parameters name their file and line."""
     path = resolve_pipeline_path(pipeline)
     data, lines = load_yaml_with_lines(path)
-    unknown_keys = set(data) - {"description", "stages"}
+    unknown_keys = set(data) - {"description", GATING, "stages"}
     if unknown_keys:
         key = sorted(unknown_keys)[0]
         raise ConfigError(
-            f"{path}:{lines.get((key,), 1)}: unknown key '{key}' (expected: description, stages)"
+            f"{path}:{lines.get((key,), 1)}: unknown key '{key}' "
+            f"(expected: description, {GATING}, stages)"
         )
     stages = data.get("stages")
     if not isinstance(stages, dict) or not stages:
         raise ConfigError(
             f"{path}: 'stages' must be a non-empty mapping of stage name to parameters"
         )
+    extra = dict(overrides or {})
+    for section in extra:
+        if section != GATING and section not in stages:
+            known = ", ".join([GATING, *stages])
+            raise ConfigError(f"--set: no section '{section}' in pipeline {path.stem} ({known})")
     configs: dict[str, StageConfig] = {}
-    for name, overrides in stages.items():
+    for name, given in stages.items():
         if name not in STAGES:
             known = ", ".join(STAGES)
             raise ConfigError(
                 f"{path}:{lines.get(('stages', name), 1)}: unknown stage '{name}' (known: {known})"
             )
-        if overrides is None:
-            overrides = {}
-        if not isinstance(overrides, dict):
+        if given is None:
+            given = {}
+        if not isinstance(given, dict):
             raise ConfigError(
                 f"{path}:{lines.get(('stages', name), 1)}: parameters of '{name}' must be a mapping"
             )
         model = STAGES[name].load_config_model()
         configs[name] = validate(
-            model, overrides, source=str(path), lines=lines, prefix=("stages", name)
+            model,
+            {**given, **extra.get(name, {})},
+            source=str(path),
+            lines=lines,
+            prefix=("stages", name),
         )
+    gating_data = data.get(GATING) or {}
+    if not isinstance(gating_data, dict):
+        raise ConfigError(f"{path}:{lines.get((GATING,), 1)}: '{GATING}' must be a mapping")
+    gating = validate(
+        GatingConfig,
+        {**gating_data, **extra.get(GATING, {})},
+        source=str(path),
+        lines=lines,
+        prefix=(GATING,),
+    )
     return Pipeline(
         name=path.stem,
         source=str(path),
         description=str(data.get("description", "")),
         stages=tuple(stages),
         configs=configs,
+        gating=gating,
     )
 
 
@@ -244,15 +319,18 @@ def fingerprint(spec: StageSpec, ctx: StageContext) -> str:
     for name in (*spec.inputs, *spec.optional_inputs):
         path = ctx.path(name)
         inputs[name] = _file_digest(path) if path.is_file() else None
+    rig = ctx.sensors.rig
     document = {
         "stage": spec.name,
         "config": ctx.config.model_dump(mode="json"),
-        "profiler_topic": ctx.profiler_topic,
-        "scanner_topic": ctx.scanner_topic,
-        "rig": _file_digest(ctx.rig) if ctx.rig is not None and ctx.rig.is_file() else None,
+        "profiler_topic": ctx.sensors.profiler_topic,
+        "scanner_topic": ctx.sensors.scanner_topic,
+        "rig": _file_digest(rig) if rig is not None and rig.is_file() else None,
         "log": _log_identity(ctx.log),
         "inputs": inputs,
     }
+    if spec.reads_sensor:
+        document[GATING] = ctx.gating.model_dump(mode="json")
     return hashlib.sha256(json.dumps(document, sort_keys=True).encode()).hexdigest()
 
 
@@ -279,14 +357,31 @@ def _select_stages(pipeline: Pipeline, start: str | None, until: str | None) -> 
     return names[first : last + 1]
 
 
+def execute(
+    name: str, report_dir: Path, work: Callable[[], Section], *, prefix: str = ""
+) -> Section:
+    """Run one stage's ``work``: time it, prefix its errors with ``prefix``, and write its
+    section (with wall time, CPU time and peak memory) into ``report_dir/report.json``; returns
+    the section. The one place that does this, for `lasermap run` and each stage's command."""
+    with stage_clock() as clock:
+        try:
+            section = work()
+        except LasermapError as err:
+            if not prefix:
+                raise
+            raise type(err)(f"{prefix}{err}") from err
+    clock.stop()
+    section = {**section, **clock.figures()}
+    update_report(report_dir, name, section)
+    return section
+
+
 def run_pipeline(
     log: Path,
     out_dir: Path,
     pipeline: Pipeline,
     *,
-    rig: Path | None = None,
-    profiler_topic: str | None = None,
-    scanner_topic: str | None = None,
+    sensors: SensorOptions | None = None,
     force: bool = False,
     start: str | None = None,
     until: str | None = None,
@@ -299,6 +394,9 @@ def run_pipeline(
     """
     if not log.exists():
         raise StageError(f"log not found: {log}")
+    sensors = sensors or SensorOptions()
+    if sensors.rig is not None:
+        read_rig(sensors.rig)  # a bad rig file stops the run before any stage starts
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(
         out_dir / "config.yaml",
@@ -311,12 +409,11 @@ def run_pipeline(
             log=log,
             out_dir=out_dir,
             config=pipeline.configs[name],
-            rig=rig,
-            profiler_topic=profiler_topic,
-            scanner_topic=scanner_topic,
+            sensors=sensors,
+            gating=pipeline.gating,
             progress=progress,
         )
-        missing = [n for n in spec.inputs if not ctx.path(n).is_file()]
+        missing = [n for n in spec.required_inputs(ctx.config) if not ctx.path(n).is_file()]
         if missing:
             raise StageError(
                 f"stage {name} needs {', '.join(missing)} in {out_dir}: run the stages before it first"
@@ -338,14 +435,10 @@ def run_pipeline(
             continue
         if on_stage:
             on_stage(name, "start")
-        with stage_clock() as clock:
-            try:
-                section = spec.load_function()(ctx)
-            except LasermapError as err:
-                raise type(err)(f"stage {name}: {err}") from err
-        clock.stop()
-        figures = clock.figures()
-        update_report(out_dir, name, {**section, **figures})
+        section = execute(
+            name, out_dir, partial(spec.load_function(), ctx), prefix=f"stage {name}: "
+        )
+        figures = {k: section[k] for k in ("wall_s", "cpu_s", "peak_rss_mb")}
         _record_stage(out_dir, spec, ctx, key, figures)
         summary[name] = {"status": "done", **figures}
         if on_stage:
@@ -354,7 +447,7 @@ def run_pipeline(
 
 
 def _record_stage(
-    out_dir: Path, spec: StageSpec, ctx: StageContext, key: str, figures: dict[str, float]
+    out_dir: Path, spec: StageSpec, ctx: StageContext, key: str, figures: dict[str, Any]
 ) -> None:
     report = read_report(out_dir)
     pipeline_section = report.get("pipeline", {})
@@ -377,17 +470,17 @@ def run_survey(
     force: bool = False,
     profiler_topic: str | None = None,
     scanner_topic: str | None = None,
+    overrides: Overrides | None = None,
 ) -> dict[str, Any]:
-    """Process one survey end to end (the unit of `lasermap batch`); returns the stage summary."""
-    spec = load_pipeline(pipeline)
+    """Process one survey end to end (the unit of `lasermap batch`); returns the stage summary.
+    ``overrides`` change parameters by section, as `lasermap run --set` does."""
+    spec = load_pipeline(pipeline, overrides)
     summary = run_pipeline(
         Path(log),
         Path(out_dir),
         spec,
-        rig=rig,
+        sensors=SensorOptions(rig=rig, profiler_topic=profiler_topic, scanner_topic=scanner_topic),
         force=force,
-        profiler_topic=profiler_topic,
-        scanner_topic=scanner_topic,
         progress=_silent_progress,
     )
     return {"log": str(log), "out_dir": str(out_dir), "pipeline": spec.name, "stages": summary}

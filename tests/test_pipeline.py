@@ -11,7 +11,13 @@ from lasermap_cli import pipeline as pipeline_module
 from lasermap_cli.config.base import StageConfig
 from lasermap_cli.errors import ConfigError, StageError
 from lasermap_cli.io.atomic import atomic_write_text
-from lasermap_cli.pipeline import StageContext, StageSpec, load_pipeline, run_pipeline
+from lasermap_cli.pipeline import (
+    StageContext,
+    StageSpec,
+    load_pipeline,
+    parse_overrides,
+    run_pipeline,
+)
 
 CALLS: list[str] = []
 
@@ -144,3 +150,73 @@ def test_pipeline_errors_name_the_line(
 def test_unknown_pipeline_lists_the_known_ones() -> None:
     with pytest.raises(ConfigError, match=r"known pipelines: .*backpack"):
         load_pipeline("no-such-pipeline")
+
+
+def test_overrides_reach_the_stage_and_change_its_fingerprint(
+    fake_stages: None, tmp_path: Path, log: Path
+) -> None:
+    body = "stages:\n  first: {}\n  second: {}\n"
+    spec = load_pipeline(write_pipeline(tmp_path, body), parse_overrides(["first.factor=3"]))
+    assert spec.configs["first"] == FakeConfig(factor=3) and spec.configs["second"] == FakeConfig()
+    run_pipeline(log, tmp_path / "out", spec)
+    assert (tmp_path / "out" / "a.txt").read_text() == "datax3\n"
+    again = load_pipeline(write_pipeline(tmp_path, body), parse_overrides(["first.factor=4"]))
+    summary = run_pipeline(log, tmp_path / "out", again)
+    assert summary["first"]["status"] == "done"
+
+
+def test_the_packaged_pipelines_take_the_single_stage_options() -> None:
+    spec = load_pipeline(
+        "backpack",
+        parse_overrides(
+            ["slam2d.odometry_topic=/wheel/odom", "gating.max_range=60", "unwind.rig=calibrated"]
+        ),
+    )
+    assert spec.configs["slam2d"].model_dump()["odometry_topic"] == "/wheel/odom"
+    assert spec.gating.max_range == 60.0
+    assert spec.effective_config()["gating"]["max_range"] == 60.0
+
+
+@pytest.mark.parametrize(
+    ("assignments", "message"),
+    [
+        (["first.factor"], "expected SECTION.KEY=VALUE"),
+        (["factor=3"], "expected SECTION.KEY=VALUE"),
+        (["third.factor=3"], "no section 'third'"),
+        (["first.factr=3"], r"unknown parameter 'stages\.first\.factr'"),
+        (["first.factor=[1"], "not valid YAML"),
+    ],
+)
+def test_bad_overrides_are_one_line(
+    fake_stages: None, tmp_path: Path, assignments: list[str], message: str
+) -> None:
+    with pytest.raises(ConfigError, match=message):
+        load_pipeline(
+            write_pipeline(tmp_path, "stages:\n  first: {}\n"), parse_overrides(assignments)
+        )
+
+
+def test_run_refuses_a_bad_set_before_any_stage(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    log = tmp_path / "log.bag"
+    log.write_bytes(b"")
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "lasermap_cli",
+            "run",
+            str(log),
+            "-o",
+            str(tmp_path / "o"),
+            "--set",
+            "gating.max_rang=60",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 3 and "max_rang" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and not (tmp_path / "o").exists()

@@ -74,3 +74,25 @@ def test_interrupted_run_resumes_to_the_same_outputs(survey: Path, tmp_path: Pat
     assert len(a.points) == len(b.points) > 10_000
     np.testing.assert_array_equal(a.xyz, b.xyz)
     np.testing.assert_array_equal(a.gps_time, b.gps_time)
+
+
+def test_refined_and_unwound_clouds_hold_the_same_points(survey: Path, tmp_path: Path) -> None:
+    """One gating for every stage: refine's cloud.laz is cloud_unwound.laz's points (the same
+    times and slices), moved."""
+    pipeline_file = tmp_path / "p.yaml"
+    pipeline_file.write_text(
+        "gating: {min_range: 0.8, blind_sectors_deg: [[150, -150]]}\n"
+        "stages:\n  slam2d: {}\n  unwind: {}\n  refine: {}\n"
+    )
+    out = tmp_path / "out"
+    run_pipeline(survey, out, load_pipeline(pipeline_file), progress=quiet)
+    unwound, refined = laspy.read(out / "cloud_unwound.laz"), laspy.read(out / "cloud.laz")
+    assert len(unwound.points) == len(refined.points) > 10_000
+
+    def keys(cloud: laspy.LasData) -> np.ndarray:
+        key = np.rec.fromarrays([np.asarray(cloud.gps_time), np.asarray(cloud.point_source_id)])
+        return np.sort(key)
+
+    np.testing.assert_array_equal(keys(unwound), keys(refined))
+    ranges = np.linalg.norm(unwound.xyz - np.asarray(refined.xyz), axis=1)
+    assert np.median(ranges) < 0.5  # moved by the refinement, not replaced

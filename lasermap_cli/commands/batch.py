@@ -58,6 +58,12 @@ def batch(
         help="module:function run per survey instead of the pipeline (same signature as "
         "lasermap_cli.pipeline.run_survey).",
     ),
+    assignments: list[str] | None = typer.Option(
+        None,
+        "--set",
+        metavar="SECTION.KEY=VALUE",
+        help="Override one parameter of every survey's pipeline (repeatable; the value is YAML).",
+    ),
     scheduler: str | None = typer.Option(
         None,
         "--scheduler",
@@ -85,6 +91,7 @@ def batch(
 
     from lasermap_cli.batch import SUMMARY_NAME, read_manifest, run_batch, surveys_from_paths
     from lasermap_cli.errors import ConfigError, StageError
+    from lasermap_cli.pipeline import load_pipeline, parse_overrides
     from lasermap_cli.progress import progress_bar
 
     if executor not in ("local", "dask"):
@@ -99,6 +106,9 @@ def batch(
         ]
     if not plan:
         raise ConfigError("no surveys given: name logs or a --manifest")
+    overrides = parse_overrides(assignments)
+    for chosen in {s.pipeline for s in plan}:  # a bad --set fails here, not once per survey
+        load_pipeline(chosen, overrides)
 
     work_function = None
     if work is not None:
@@ -119,6 +129,7 @@ def batch(
             executor="dask" if executor == "dask" else "local",
             scheduler=scheduler,
             force=force,
+            overrides=overrides or None,
             on_result=lambda _result: advance(1),
         )
 

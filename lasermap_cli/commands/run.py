@@ -8,7 +8,9 @@ import typer
 
 
 def run(
-    log: Path = typer.Argument(..., exists=True, help="ROS1 .bag, ROS2 bag folder or .mcap file."),
+    log: Path = typer.Argument(
+        ..., exists=True, help="ROS1 .bag, ROS2 bag folder, .mcap file or CARMEN log."
+    ),
     out: Path = typer.Option(..., "--out", "-o", help="Output folder for the survey's results."),
     pipeline: str | None = typer.Option(
         None, "--pipeline", "-p", help="Pipeline file or name in pipelines/ (default: backpack)."
@@ -33,6 +35,18 @@ def run(
         None, "--from", help="First stage to run (earlier outputs must exist)."
     ),
     until: str | None = typer.Option(None, "--until", help="Last stage to run."),
+    odometry_topic: str | None = typer.Option(
+        None,
+        "--odometry-topic",
+        help="nav_msgs/Odometry topic slam2d predicts from (same as --set slam2d.odometry_topic=T).",
+    ),
+    assignments: list[str] | None = typer.Option(
+        None,
+        "--set",
+        metavar="SECTION.KEY=VALUE",
+        help="Override one parameter of the pipeline (repeatable; the value is YAML), e.g. "
+        "--set gating.max_range=60 --set refine.iterations=2.",
+    ),
 ) -> None:
     """Process a survey end to end: slam2d → unwind → calibrate → refine → export.
 
@@ -49,10 +63,14 @@ def run(
 
     from rich.console import Console
 
-    from lasermap_cli.pipeline import load_pipeline, run_pipeline
+    from lasermap_cli.io.sensors import SensorOptions
+    from lasermap_cli.pipeline import load_pipeline, parse_overrides, run_pipeline
 
     console = Console(stderr=True, highlight=False)
-    spec = load_pipeline(pipeline)
+    overrides = parse_overrides(assignments)
+    if odometry_topic is not None:
+        overrides.setdefault("slam2d", {})["odometry_topic"] = odometry_topic
+    spec = load_pipeline(pipeline, overrides)
     names = list(spec.stages)
     started = time.perf_counter()
 
@@ -65,9 +83,7 @@ def run(
         log,
         out,
         spec,
-        rig=rig,
-        profiler_topic=profiler_topic,
-        scanner_topic=scanner_topic,
+        sensors=SensorOptions(rig=rig, profiler_topic=profiler_topic, scanner_topic=scanner_topic),
         force=force,
         start=start,
         until=until,

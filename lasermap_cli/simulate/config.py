@@ -65,6 +65,16 @@ class SurveyConfig(StageConfig):
     actuated_joint_rate: float = Field(100.0, gt=0, description="JointState messages per second")
     actuated_range_max: float = Field(30.0, gt=0, description="maximum range, m")
     actuated_noise: float = Field(0.01, ge=0, description="range noise sigma, m")
+    actuated_frames: Literal["flat", "chain"] = Field(
+        "flat",
+        description="tf layout: flat (base_link → tilt_base → motor → tilt_laser) or chain "
+        "(base_link → rot_base → motor → rot_head → hokuyo, the laser offset and turned on the "
+        "head)",
+    )
+    actuated_angle_on: Literal["both", "tf", "joint"] = Field(
+        "both", description="where the log carries the motor angle: /tf, /joint_states or both"
+    )
+    actuated_joint: str = Field("tilt_joint", min_length=1, description="JointState name")
 
     # wheel odometry (a driven robot's; off for the walking rig): nav_msgs/Odometry on /odom
     odometry_rate: float = Field(0.0, ge=0, le=200, description="messages per second (0: none)")

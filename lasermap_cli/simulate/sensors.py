@@ -83,7 +83,7 @@ class ScannerModel:
 
 @dataclass(frozen=True)
 class ActuatedModel:
-    """A 2D lidar spun about the x axis of ``tilt_base``: T_tiltbase_laser = Rx(θ)."""
+    """A 2D lidar spun about the x axis of its mount: ``T_mount_laser = Rx(θ) · T_moving_laser``."""
 
     frame: str  # the rotating laser frame, e.g. tilt_laser
     rate: float
@@ -127,6 +127,14 @@ class _Poser:
         origins = pos + rot.apply(np.tile(T_base_sensor[:3, 3], (len(t), 1)))
         dirs = rot.apply(dirs_sensor @ T_base_sensor[:3, :3].T)
         return origins, dirs
+
+    def world_vectors(
+        self, times: F64, T_base_sensor: NDArray[np.float64], vectors_sensor: F64
+    ) -> F64:
+        """Sensor-frame vectors (no translation) in the world at ``times``."""
+        t = np.clip(times, self.trajectory.times[0], self.trajectory.times[-1])
+        out: F64 = self.slerp(t).apply(vectors_sensor @ T_base_sensor[:3, :3].T)
+        return out
 
 
 def _corrupt(
@@ -378,12 +386,14 @@ def simulate_actuated(
     trajectory: Trajectory,
     T_base_tiltbase: NDArray[np.float64],
     model: ActuatedModel,
+    T_moving_laser: NDArray[np.float64],
     imperfections: Imperfections,
     rng: np.random.Generator,
     *,
     progress: Progress = None,
 ) -> tuple[list[LaserScan], list[JointStateSample]]:
-    """LaserScans in the rotating laser frame and the motor's JointStates."""
+    """LaserScans in the rotating laser frame and the motor's JointStates; the laser sits at
+    ``T_moving_laser`` on the part the motor turns."""
     poser = _Poser(trajectory)
     period = 1.0 / model.rate
     stamps = _stamps(trajectory, period, model.time_increment * (model.beams - 1))
@@ -397,8 +407,12 @@ def simulate_actuated(
         theta = actuated_angle(model, times - t_start)
         a = np.tile(angles, len(st))
         beam = np.column_stack([np.cos(a), np.sin(a), np.zeros(len(a))])
-        dirs_tb = Rotation.from_rotvec(theta[:, None] * np.array([1.0, 0.0, 0.0])).apply(beam)
+        motor = Rotation.from_rotvec(theta[:, None] * np.array([1.0, 0.0, 0.0]))
+        dirs_tb = motor.apply(beam @ T_moving_laser[:3, :3].T)
         origins, dirs = poser.world_rays(times, T_base_tiltbase, dirs_tb)
+        if np.any(T_moving_laser[:3, 3]):  # the laser off the axis: its origin turns with it
+            offset_tb = motor.apply(np.tile(T_moving_laser[:3, 3], (len(times), 1)))
+            origins = origins + poser.world_vectors(times, T_base_tiltbase, offset_tb)
         hits = scene.cast(origins, dirs, times, max_range=model.range_max)
         ranges, _ = _corrupt(hits.range, hits.hit, model.noise, imperfections, rng)
         ranges = np.where(hits.hit, ranges, np.inf)

@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from lasermap_cli.geometry.trajectory import Trajectory
 from lasermap_cli.io.grids import OccupancyGrid
 from lasermap_cli.io.records import JointStateSample, LaserScan, OdometrySample, PointSlice
-from lasermap_cli.io.rig import Rig, SensorMount
+from lasermap_cli.io.rig import Actuation, Rig, SensorMount
 from lasermap_cli.simulate.config import SurveyConfig
 from lasermap_cli.simulate.motion import PeopleModel, carrier_trajectory
 from lasermap_cli.simulate.odometry import wheel_odometry
@@ -78,8 +78,13 @@ class SimulatedSurvey:
     summary: dict[str, Any] = field(default_factory=dict)
 
 
-def true_rig(variant: str) -> Rig:
-    """The rig as built: profiler level in front of/above base_link, 3D sensor above it."""
+def true_rig(variant: str, config: SurveyConfig | None = None) -> Rig:
+    """The rig as built: profiler level in front of/above base_link, 3D sensor above it.
+
+    The actuated lidar's tf layout follows ``config.actuated_frames``: ``flat`` turns the laser
+    frame itself on the motor; ``chain`` puts it on a head (``rot_head``) turned by the motor of
+    ``rot_base``, offset from the axis and yawed by 90° on it.
+    """
     profiler = SensorMount(
         frame="profiler",
         topic=PROFILER_TOPIC,
@@ -87,19 +92,34 @@ def true_rig(variant: str) -> Rig:
         rotation_rpy_deg=(0.0, 0.0, 0.0),
     )
     if variant == "actuated":
+        chain = config is not None and config.actuated_frames == "chain"
+        joint = config.actuated_joint if config is not None else TILT_JOINT
+        actuation = (
+            Actuation(
+                laser_frame="hokuyo",
+                moving_frame="rot_head",
+                laser_translation=(0.02, 0.0, 0.03),
+                laser_rotation_rpy_deg=(0.0, 0.0, 90.0),
+                joint=joint,
+                joint_topic=JOINT_TOPIC,
+                joint_axis=(1.0, 0.0, 0.0),
+            )
+            if chain
+            else Actuation(
+                laser_frame="tilt_laser",
+                joint=joint,
+                joint_topic=JOINT_TOPIC,
+                joint_axis=(1.0, 0.0, 0.0),
+            )
+        )
         third = (
             "actuated",
             SensorMount(
-                frame="tilt_base",
+                frame="rot_base" if chain else "tilt_base",
                 topic=TILT_TOPIC,
                 translation=(0.05, 0.0, 0.32),
                 rotation_rpy_deg=(0.4, -0.6, 0.3),
-                extra={
-                    "laser_frame": "tilt_laser",
-                    "joint": TILT_JOINT,
-                    "joint_topic": JOINT_TOPIC,
-                    "joint_axis": [1.0, 0.0, 0.0],
-                },
+                actuation=actuation,
             ),
         )
     else:
@@ -203,7 +223,7 @@ def simulate_survey(
     )
     scene = _move_scene(building_floor(people.centres if config.people > 0 else None), x0, y0, yaw0)
 
-    gt_rig = true_rig(config.variant)
+    gt_rig = true_rig(config.variant, config)
     third_role = "actuated" if config.variant == "actuated" else "scanner"
     guess_rig = gt_rig.with_sensor(
         third_role,
@@ -265,14 +285,16 @@ def simulate_survey(
             progress=progress,
         )
     else:
+        actuation = gt_rig.sensor("actuated").actuation
+        assert actuation is not None
         actuated_model = ActuatedModel(
-            frame="tilt_laser",
+            frame=actuation.laser_frame or "tilt_laser",
             rate=config.actuated_rate,
             beams=config.actuated_beams,
             fov=math.radians(config.actuated_fov_deg),
             spin_hz=config.actuated_spin_hz,
             joint_rate=config.actuated_joint_rate,
-            joint=TILT_JOINT,
+            joint=config.actuated_joint,
             range_min=0.05,
             range_max=config.actuated_range_max,
             noise=config.actuated_noise,
@@ -282,6 +304,7 @@ def simulate_survey(
             trajectory,
             gt_rig.sensor("actuated").T_base_sensor,
             actuated_model,
+            actuation.T_moving_laser,
             imperfections,
             rng_joint,
             progress=progress,

@@ -210,20 +210,29 @@ def _topics(survey: SimulatedSurvey) -> dict[str, tuple[str, str]]:
         topics["scanner"] = (str(rig.sensor("scanner").topic), "sensor_msgs/msg/PointCloud2")
     if survey.actuated_scans:
         topics["actuated"] = (str(rig.sensor("actuated").topic), "sensor_msgs/msg/LaserScan")
-        topics["joints"] = _TOPIC_TYPES["joints"]
-        topics["tf"] = _TOPIC_TYPES["tf"]
+        angle_on = survey.config.actuated_angle_on
+        if angle_on in ("both", "joint"):
+            topics["joints"] = _TOPIC_TYPES["joints"]
+        if angle_on in ("both", "tf"):
+            topics["tf"] = _TOPIC_TYPES["tf"]
     if survey.odometry:
         topics["odometry"] = _TOPIC_TYPES["odometry"]
     return topics
 
 
 def _static_transforms(rig: Rig, messages: _Messages, stamp: float) -> Any:
-    return messages.tf(
-        [
-            messages.transform(stamp, rig.base_frame, m.frame, m.T_base_sensor)
-            for m in rig.sensors.values()
-        ]
-    )
+    """Every sensor's mount, and an actuated laser's link on the part its motor turns."""
+    transforms = [
+        messages.transform(stamp, rig.base_frame, m.frame, m.T_base_sensor)
+        for m in rig.sensors.values()
+    ]
+    for m in rig.sensors.values():
+        a = m.actuation
+        if a is not None and a.moving_frame is not None and a.laser_frame is not None:
+            transforms.append(
+                messages.transform(stamp, a.moving_frame, a.laser_frame, a.T_moving_laser)
+            )
+    return messages.tf(transforms)
 
 
 def _stream(survey: SimulatedSurvey, messages: _Messages) -> Iterator[tuple[float, str, Any]]:
@@ -239,10 +248,14 @@ def _stream(survey: SimulatedSurvey, messages: _Messages) -> Iterator[tuple[floa
         for s in survey.scanner_slices:
             yield s.stamp, "scanner", s
 
+    angle_on = survey.config.actuated_angle_on
+
     def gen_joints() -> Iterator[tuple[float, str, Any]]:
         for j in survey.joint_states:
-            yield j.stamp, "joints", j
-            yield j.stamp, "tf", j
+            if angle_on in ("both", "joint"):
+                yield j.stamp, "joints", j
+            if angle_on in ("both", "tf"):
+                yield j.stamp, "tf", j
 
     def gen_odometry() -> Iterator[tuple[float, str, Any]]:
         for o in survey.odometry:
@@ -261,12 +274,13 @@ def _stream(survey: SimulatedSurvey, messages: _Messages) -> Iterator[tuple[floa
             yield stamp, key, messages.joint_state(record)
         elif key == "odometry":
             yield stamp, key, messages.odometry(record)
-        else:  # the motor transform tilt_base -> tilt_laser, from the joint angle
-            assert actuated is not None
+        else:  # the motor transform mount -> moving part (the laser itself when flat)
+            assert actuated is not None and actuated.actuation is not None
             T = np.eye(4)
             T[:3, :3] = Rotation.from_rotvec([float(record.positions[0]), 0.0, 0.0]).as_matrix()
-            laser = str(actuated.extra.get("laser_frame", "tilt_laser"))
-            yield stamp, key, messages.tf([messages.transform(stamp, actuated.frame, laser, T)])
+            a = actuated.actuation
+            moving = a.moving_frame or a.laser_frame or "tilt_laser"
+            yield stamp, key, messages.tf([messages.transform(stamp, actuated.frame, moving, T)])
 
 
 def _ns(stamp: float) -> int:

@@ -1,23 +1,260 @@
-"""Pipeline stage: semi-rigid refinement (``trajectory.tum``, ``cloud.laz``)."""
+"""Stage refine: semi-rigid SLAM, a 6-DoF pose per scanner slice until the cloud agrees with
+itself (``trajectory.tum``, ``cloud.laz``, ``refine_top.png``, ``refine_section.png``)."""
 
 from __future__ import annotations
 
-from typing import Any
+import logging
+from contextlib import nullcontext
+from dataclasses import replace
+from pathlib import Path
 
-from lasermap_cli.commands.refine import run_stage
+import numpy as np
+from numpy.typing import NDArray
+
+from lasermap_cli.cloud import Cloud
+from lasermap_cli.config.gating import GatingConfig
 from lasermap_cli.config.refine import RefineConfig
-from lasermap_cli.pipeline import StageContext
+from lasermap_cli.errors import StageError
+from lasermap_cli.geometry.gating import Gating, gate_mask
+from lasermap_cli.geometry.se3 import invert
+from lasermap_cli.geometry.trajectory import Trajectory
+from lasermap_cli.io.clouds import write_cloud
+from lasermap_cli.io.logs import open_log
+from lasermap_cli.io.records import PointSlice
+from lasermap_cli.io.sensors import SensorOptions, resolve_sensors
+from lasermap_cli.io.trajectories import read_tum, write_tum
+from lasermap_cli.pipeline import ProgressFactory, Section, StageContext
+from lasermap_cli.semirigid import refine_trajectory
+from lasermap_cli.semirigid.semirigid import IterationStats, RefineResult
+from lasermap_cli.unwind import unwind_slices
+
+__all__ = ["OUTPUTS", "refine", "run"]
+
+logger = logging.getLogger(__name__)
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+OUTPUTS = ("trajectory.tum", "cloud.laz", "refine_top.png", "refine_section.png")
 
 
-def run(ctx: StageContext) -> dict[str, Any]:
+def run(ctx: StageContext) -> Section:
+    """The pipeline's refine stage: from the calibrated OUT/rig.yaml when calibrate ran."""
     assert isinstance(ctx.config, RefineConfig)
     calibrated = ctx.path("rig.yaml")
-    return run_stage(
+    sensors = replace(ctx.sensors, rig=calibrated) if calibrated.is_file() else ctx.sensors
+    return refine(
         ctx.log,
+        ctx.path("trajectory_2d.tum"),
         ctx.out_dir,
         ctx.config,
-        trajectory=ctx.path("trajectory_2d.tum"),
-        rig=calibrated if calibrated.is_file() else ctx.rig,
-        scanner_topic=ctx.scanner_topic,
+        sensors,
+        ctx.gating,
         progress=ctx.progress,
     )
+
+
+class _Points:
+    """The scanner's gated points in base_link with their times and slice (node) per point,
+    one node per slice that holds at least three points within the input trajectory."""
+
+    def __init__(
+        self,
+        slices: list[PointSlice],
+        T_base_scanner: F64,
+        offset: float,
+        gating: Gating,
+        span: tuple[float, float],
+    ) -> None:
+        parts_p: list[F64] = []
+        parts_t: list[F64] = []
+        parts_n: list[I64] = []
+        node_times: list[float] = []
+        for piece in slices:
+            keep, _, _ = gate_mask(piece.xyz, gating)
+            times = piece.time[keep] + offset
+            keep_t = (times >= span[0]) & (times <= span[1])
+            if np.count_nonzero(keep_t) < 3:
+                continue
+            xyz = piece.xyz[keep][keep_t]
+            times = times[keep_t]
+            mid = 0.5 * (float(times.min()) + float(times.max()))
+            if node_times and mid <= node_times[-1]:
+                mid = node_times[-1] + 1e-6
+            parts_p.append(xyz @ T_base_scanner[:3, :3].T + T_base_scanner[:3, 3])
+            parts_t.append(times)
+            parts_n.append(np.full(len(times), len(node_times), np.int64))
+            node_times.append(mid)
+        if len(node_times) < 2:
+            raise StageError("refine: fewer than two scanner slices lie within the trajectory")
+        self.points_base = np.concatenate(parts_p)
+        self.times = np.concatenate(parts_t)
+        self.node_of_point = np.concatenate(parts_n)
+        self.nodes = np.asarray(node_times)
+
+
+def refine(
+    log: Path,
+    trajectory: Path,
+    out: Path,
+    config: RefineConfig,
+    sensors: SensorOptions = SensorOptions(),
+    gating: GatingConfig = GatingConfig(),
+    *,
+    progress: ProgressFactory | None = None,
+) -> Section:
+    """Read the log and ``trajectory``, refine, write the outputs into ``out``; returns the
+    report section. ``cloud.laz`` holds every point ``cloud_unwound.laz`` does (the same gates,
+    the same slice numbering), placed by the refined trajectory."""
+    initial = read_tum(trajectory)
+    gate = gating.gating()
+    with open_log(log) as opened:
+        scanner = resolve_sensors(opened, sensors, profiler=False).require_scanner()
+        if scanner.kind != "pointcloud2":
+            raise StageError(
+                "refine needs a PointCloud2 scanner topic (the actuated lidar is not supported yet)"
+            )
+        bar = (
+            progress("refine: reading", scanner.messages, "slices")
+            if progress is not None
+            else nullcontext(None)
+        )
+        slices: list[PointSlice] = []
+        with bar as advance:
+            for piece in opened.slices(scanner.topic):
+                slices.append(piece)
+                if advance is not None:
+                    advance(1)
+    if not slices:
+        raise StageError(f"{log}: topic {scanner.topic} holds no point clouds")
+    T_base_scanner, offset = scanner.T_base_mount, scanner.time_offset
+    points = _Points(slices, T_base_scanner, offset, gate, (initial.start, initial.end))
+    poses0 = initial.interpolate_matrices(points.nodes)
+    bar = (
+        progress("refine", config.section_iterations + config.semirigid_iterations, "iterations")
+        if progress is not None
+        else nullcontext(None)
+    )
+    with bar as advance:
+        result = refine_trajectory(
+            points.points_base,
+            points.times,
+            points.node_of_point,
+            points.nodes,
+            poses0,
+            progress=advance,
+            **config.model_dump(exclude={"figure_points"}),
+        )
+    refined = _padded(points.nodes, poses0, result.poses, initial, points.times)
+    out.mkdir(parents=True, exist_ok=True)
+    write_tum(out / "trajectory.tum", refined)
+    cloud = Cloud.concatenate(
+        list(unwind_slices(slices, refined, T_base_scanner, gating=gate, time_offset=offset))
+    )
+    del slices
+    write_cloud(out / "cloud.laz", cloud)
+    try:
+        _figures(out, points, poses0, result.poses, config.figure_points)
+    except Exception as err:  # a preview must never fail the stage
+        logger.warning("refine: no preview PNGs (%s)", err)
+    return _section(log, trajectory, scanner.topic, points, result, config)
+
+
+def _section(
+    log: Path,
+    trajectory: Path,
+    topic: str,
+    points: _Points,
+    result: RefineResult,
+    config: RefineConfig,
+) -> Section:
+    iterations: list[IterationStats] = result.iterations
+    semirigid = [it for it in iterations if it.stage == "semirigid"]
+    return {
+        "log": str(log),
+        "trajectory_in": str(trajectory),
+        "topic": topic,
+        "slices": len(points.nodes),
+        "points": len(points.points_base),
+        "points_sections": result.points_sections,
+        "points_semirigid": result.points_semirigid,
+        "links": semirigid[-1].links if semirigid else (iterations[-1].links if iterations else 0),
+        "pairs": semirigid[-1].pairs if semirigid else 0,
+        "rms_before_mm": round(iterations[0].rms_m * 1000, 3) if iterations else 0.0,
+        "floor_height": result.floor_height,
+        "gait_step_hz": result.gait_step_hz,
+        "converged": result.converged,
+        "iterations": [it.as_dict() for it in iterations],
+        "robust": {
+            "kernel": config.robust_kernel,
+            "c": config.robust_c,
+            "scale_m": semirigid[-1].robust_scale_m if semirigid else None,
+            "mean_weight": semirigid[-1].mean_weight if semirigid else None,
+            "downweighted": semirigid[-1].downweighted if semirigid else None,
+        },
+        "settings": config.model_dump(),
+        "outputs": list(OUTPUTS),
+    }
+
+
+def _padded(nodes: F64, before: F64, after: F64, initial: Trajectory, times: F64) -> Trajectory:
+    """The refined poses, plus the first/last slice's correction carried to the first/last point
+    time so that no point of the end slices falls outside the trajectory."""
+    t_all, T_all = [nodes], [after]
+    t0, t1 = float(times.min()), float(times.max())
+    if t0 < nodes[0]:
+        C = after[0] @ invert(before[0])
+        t_all.insert(0, np.array([t0]))
+        T_all.insert(0, (C @ initial.interpolate_matrices([t0]))[None][0])
+    if t1 > nodes[-1]:
+        C = after[-1] @ invert(before[-1])
+        t_all.append(np.array([t1]))
+        T_all.append((C @ initial.interpolate_matrices([t1]))[None][0])
+    return Trajectory.from_matrices(np.concatenate(t_all), np.concatenate(T_all))
+
+
+def _figures(out: Path, points: _Points, before: F64, after: F64, max_points: int) -> None:
+    """Before/after previews: a top view, and a vertical section across the path at mid-survey."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from lasermap_cli.io.atomic import atomic_path
+    from lasermap_cli.semirigid.poses import interpolate_points
+
+    nodes, times = points.nodes, points.times
+    step = max(len(times) // max_points, 1)
+    pick = np.arange(0, len(times), step)
+    clouds = [
+        interpolate_points(nodes, P[:, :3, :3], P[:, :3, 3], times[pick], points.points_base[pick])
+        for P in (before, after)
+    ]
+    fig, axes = plt.subplots(1, 2, figsize=(14, 7), sharex=True, sharey=True)
+    for ax, xyz, title in zip(axes, clouds, ("before", "after"), strict=True):
+        ax.scatter(xyz[:, 0], xyz[:, 1], s=0.05, c=xyz[:, 2], cmap="viridis", linewidths=0)
+        ax.plot(after[:, 0, 3], after[:, 1, 3], "r-", lw=0.6)
+        ax.set_title(f"refine: top view, {title}")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+    axes[0].set_ylabel("y (m)")
+    with atomic_path(out / "refine_top.png") as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    # vertical section: a 10 cm slab through the mid-survey pose, across the walking direction
+    mid = len(nodes) // 2
+    centre = after[mid, :3, 3]
+    heading = after[min(mid + 10, len(nodes) - 1), :3, 3] - after[max(mid - 10, 0), :3, 3]
+    heading[2] = 0.0
+    heading /= max(float(np.linalg.norm(heading)), 1e-9)
+    lateral = np.array([-heading[1], heading[0], 0.0])
+    fig, axes = plt.subplots(1, 2, figsize=(14, 5), sharex=True, sharey=True)
+    for ax, xyz, title in zip(axes, clouds, ("before", "after"), strict=True):
+        slab = np.abs((xyz - centre) @ heading) < 0.05
+        ax.scatter((xyz[slab] - centre) @ lateral, xyz[slab, 2], s=0.3, c="k", linewidths=0)
+        ax.set_title(f"refine: vertical section across the path, {title}")
+        ax.set_aspect("equal")
+        ax.set_xlabel("across the path (m)")
+    axes[0].set_ylabel("z (m)")
+    with atomic_path(out / "refine_section.png") as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)

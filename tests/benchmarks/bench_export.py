@@ -120,10 +120,10 @@ def _case(name: str, n: int, folder: str, queue: Any) -> None:
         path = out / "bare.ply"
         o3d.t.io.write_point_cloud(str(path), pcd)
     elif name == "export_map_laz_to_ply":  # reads the LAZ the lasermap_laz case wrote
-        from lasermap_cli.commands.export_map import run_export
         from lasermap_cli.config.export import ExportConfig
+        from lasermap_cli.stages.export import export
 
-        run_export(out / "ours.laz", config=ExportConfig(format="ply"), output=out / "exp.ply")
+        export(out / "ours.laz", ExportConfig(format="ply"), output=out / "exp.ply")
         path = out / "exp.ply"
     else:
         raise ValueError(name)

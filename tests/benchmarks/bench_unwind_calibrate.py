@@ -43,30 +43,42 @@ def _vm_hwm_mb() -> float:
 
 def _unwind_only(log: str, trajectory: str) -> dict[str, Any]:
     """Decode + gate + unwind every batch, writing nothing."""
-    from lasermap_cli.commands.unwind import gating_of, open_sensor
+    from lasermap_cli.config.base import load_config
+    from lasermap_cli.config.gating import GatingConfig
     from lasermap_cli.config.unwind import UnwindConfig
     from lasermap_cli.io.logs import open_log
+    from lasermap_cli.io.scanner_stream import scanner_batches
+    from lasermap_cli.io.sensors import SensorOptions, resolve_sensors
     from lasermap_cli.io.trajectories import read_tum
-    from lasermap_cli.unwind import PoseGrid, UnwindStats, unwind_points
+    from lasermap_cli.unwind import PoseGrid, UnwindStats, to_mount_frame, unwind_points
 
-    cfg = UnwindConfig()
+    cfg = load_config(UnwindConfig)
+    gating = load_config(GatingConfig).gating()
     traj = read_tum(trajectory)
     stats = UnwindStats()
     t0, c0 = time.perf_counter(), time.process_time()
     decode_s = 0.0
     with open_log(log) as opened:
-        source = open_sensor(opened, None, None)
-        grid = PoseGrid.from_trajectory(traj, T_right=source.T_base_mount, dt=cfg.pose_grid_dt)
-        batches = source.batches(gating_of(cfg), cfg.batch_points, stats)
+        scanner = resolve_sensors(opened, SensorOptions(), profiler=False).require_scanner()
+        grid = PoseGrid.from_trajectory(traj, T_right=scanner.T_base_mount, dt=cfg.pose_grid_dt)
+        batches = scanner_batches(opened, scanner, gating, cfg.batch_points)
         while True:
             td = time.perf_counter()
             try:
-                xyz, times, index, intensity, beams = next(batches)
+                batch = next(batches)
             except StopIteration:
                 break
             decode_s += time.perf_counter() - td
+            stats.points_in += batch.points_in
+            xyz, _ = to_mount_frame(scanner, batch.xyz, batch.time)
             cloud = unwind_points(
-                xyz, times, index, grid, None, intensity=intensity, beam_index=beams
+                xyz,
+                batch.time,
+                batch.slice_index,
+                grid,
+                None,
+                intensity=batch.intensity,
+                beam_index=batch.beam,
             )
             stats.points_out += len(cloud)
     wall = time.perf_counter() - t0
@@ -86,10 +98,17 @@ def _unwind_only(log: str, trajectory: str) -> dict[str, Any]:
 
 
 def _unwind_command(log: str, trajectory: str, out: str) -> dict[str, Any]:
-    from lasermap_cli.commands.unwind import run_stage
+    from lasermap_cli.config.base import load_config
     from lasermap_cli.config.unwind import UnwindConfig
+    from lasermap_cli.pipeline import execute
+    from lasermap_cli.stages.unwind import unwind
 
-    figures = run_stage(Path(log), Path(trajectory), Path(out), UnwindConfig())
+    config = load_config(UnwindConfig)
+    figures = execute(
+        "unwind",
+        Path(out).parent,
+        lambda: unwind(Path(log), Path(trajectory), Path(out), config),
+    )
     return {
         "mode": "lasermap unwind → LAZ",
         "wall_s": figures["wall_s"],
@@ -107,12 +126,13 @@ def _calibrate(log: str, trajectory: str, out: str, gt_rig: str) -> dict[str, An
     import numpy as np
     from scipy.spatial.transform import Rotation
 
-    from lasermap_cli.commands.calibrate import run_stage
+    from lasermap_cli.config.base import load_config
     from lasermap_cli.config.calibrate import CalibrateConfig
     from lasermap_cli.io.rig import read_rig
+    from lasermap_cli.stages.calibrate import calibrate
 
     t0 = time.perf_counter()
-    figures = run_stage(Path(log), Path(trajectory), Path(out), CalibrateConfig())
+    figures = calibrate(Path(log), Path(trajectory), Path(out), load_config(CalibrateConfig))
     wall = time.perf_counter() - t0
     truth = read_rig(gt_rig).sensor("scanner").T_base_sensor
     got = read_rig(out).sensor("scanner").T_base_sensor

@@ -37,12 +37,17 @@ def main() -> None:
     )
     args = parser.parse_args()
 
-    from lasermap_cli.commands.slam2d import log_odometry
     from lasermap_cli.config.slam2d import Slam2dConfig
     from lasermap_cli.io.logs import detect_topics, open_log
     from lasermap_cli.io.records import LaserScan
+    from lasermap_cli.io.sensors import resolve_odometry
     from lasermap_cli.io.trajectories import read_tum
-    from lasermap_cli.slam2d import base_trajectory, profiler_start_pose, run_slam2d
+    from lasermap_cli.slam2d import (
+        base_trajectory,
+        profiler_odometry,
+        profiler_start_pose,
+        run_slam2d,
+    )
     from lasermap_cli.slam2d.slam import Slam2dParams
 
     overrides = dict(item.split("=", 1) for item in args.set)
@@ -62,9 +67,12 @@ def main() -> None:
         T_base_profiler = np.eye(4) if T is None else T
         odometry = None
         if args.odometry:
-            odometry, source = log_odometry(log, None, "base_link", T_base_profiler)
-            assert odometry is not None, "the log has no odometry"
-            print(f"odometry prior from {source}")
+            found = resolve_odometry(log, None, "base_link")
+            assert found is not None, "the log has no odometry"
+            odometry = profiler_odometry(
+                (found.times, found.T_odom_body), found.T_body_base @ T_base_profiler
+            )
+            print(f"odometry prior from {found.source}")
     started = time.perf_counter()
     result = run_slam2d(
         scans, params, initial_pose=profiler_start_pose(T_base_profiler), odometry=odometry

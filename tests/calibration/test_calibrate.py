@@ -20,7 +20,7 @@ from lasermap_cli.calibration import (
     select_queries,
     voxel_time_subset,
 )
-from lasermap_cli.calibration.calibrate import _Objective, map_points
+from lasermap_cli.calibration.calibrate import CalibrationParams, _Objective, map_points
 from lasermap_cli.errors import StageError
 from lasermap_cli.unwind import Gating, gate_mask
 
@@ -161,9 +161,9 @@ def test_entropy_is_lowest_at_the_truth(survey: Any, problem: Any) -> None:
 
 def test_parameter_errors_are_one_line(problem: Any) -> None:
     with pytest.raises(StageError, match=r"unknown calibration parameter\(s\) scale"):
-        calibrate_mount(problem, parameters=["x", "scale"])
+        calibrate_mount(problem, CalibrationParams(parameters=("x", "scale")))
     with pytest.raises(StageError, match="no calibration parameters"):
-        calibrate_mount(problem, parameters=[])
+        calibrate_mount(problem, CalibrationParams(parameters=()))
     T, shift = apply_parameters(np.eye(4), {"yaw": 90.0, "x": 1.0, "time_offset": 0.01})
     np.testing.assert_allclose(T[:3, :3] @ [1.0, 0, 0], [0, 1.0, 0], atol=1e-12)
     assert T[0, 3] == 1.0 and shift == 0.01
@@ -222,7 +222,10 @@ def test_time_offset_between_the_sensors_is_recovered(survey: Any) -> None:
     keep, _, _ = gate_mask(xyz, Gating(min_range=0.5, max_range=60.0))
     T_true = survey.gt_rig.sensor("scanner").T_base_sensor
     late = scanner_problem(xyz[keep], times[keep], survey.gt_trajectory, T_true, time_margin=0.05)
-    fit = calibrate_mount(late, parameters=["time_offset"], sigmas=[0.03, 0.015], max_queries=5000)
+    fit = calibrate_mount(
+        late,
+        CalibrationParams(parameters=("time_offset",), sigmas=(0.03, 0.015), max_queries=5000),
+    )
     assert fit.time_offset == pytest.approx(-0.012, abs=0.002)
     assert fit.free == ("time_offset",)
 

@@ -79,7 +79,10 @@ def test_rig_round_trip(tmp_path: Path) -> None:
 def test_rig_errors(tmp_path: Path) -> None:
     path = tmp_path / "rig.yaml"
     path.write_text("sensors:\n  scanner:\n    frame: scanner\n    translation: [1, 2]\n")
-    with pytest.raises(ConfigError, match="translation must be three finite numbers"):
+    with pytest.raises(
+        ConfigError,
+        match=r"rig\.yaml:4: 'sensors\.scanner\.translation': expected three numbers, got 2",
+    ):
         read_rig(path)
     with pytest.raises(ConfigError, match="rig has no sensor 'camera'"):
         Rig().sensor("camera")

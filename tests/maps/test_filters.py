@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from lasermap_cli.maps.filters import (
+    DynamicParams,
     crop_mask,
     dynamic_points,
     statistical_inliers,
@@ -50,7 +51,7 @@ def test_person_walking_by_is_removed_static_scene_kept() -> None:
             rng.uniform(0.6, 1.4, person.sum()),
         ]
     )
-    result = dynamic_points(points, times, sensor, voxel=0.2, min_time_gap=2.0)
+    result = dynamic_points(points, times, sensor, DynamicParams(voxel=0.2, min_time_gap=2.0))
     assert result.dynamic[person].mean() > 0.9
     assert result.dynamic[~person].mean() < 0.01
     assert result.rays_cast == len(times) and result.voxels_dynamic > 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lasermap_cli.maps.navigation import estimate_floor_height, navigation_map
+from lasermap_cli.maps.navigation import NavigationParams, estimate_floor_height, navigation_map
 
 
 def room_cloud(seed: int = 0) -> np.ndarray:
@@ -33,7 +33,9 @@ def room_cloud(seed: int = 0) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def nav():  # type: ignore[no-untyped-def]
-    return navigation_map(room_cloud(), resolution=0.05, robot_height=1.0, step_height=0.1)
+    return navigation_map(
+        room_cloud(), NavigationParams(resolution=0.05, robot_height=1.0, step_height=0.1)
+    )
 
 
 def state_at(nav, x: float, y: float) -> int:  # type: ignore[no-untyped-def]
@@ -59,7 +61,9 @@ def test_states(nav) -> None:  # type: ignore[no-untyped-def]
 
 def test_low_robot_passes_under_a_low_table() -> None:
     xyz = room_cloud()
-    high = navigation_map(xyz, robot_height=1.5)  # now the table top is in the band
+    high = navigation_map(
+        xyz, NavigationParams(robot_height=1.5)
+    )  # now the table top is in the band
     assert state_at(high, 1.5, 1.5) == 100
 
 
@@ -69,7 +73,9 @@ def test_rays_add_free_space() -> None:
         [np.full(5000, 5.0), rng.uniform(-1, 1, 5000), rng.uniform(0, 1.5, 5000)]
     )
     origins = np.tile([0.0, 0.0, 1.2], (len(wall), 1))
-    without = navigation_map(wall, floor_height=0.0, bounds=(-1, -2, 6, 2))
-    with_rays = navigation_map(wall, floor_height=0.0, origins=origins, bounds=(-1, -2, 6, 2))
+    without = navigation_map(wall, NavigationParams(floor_height=0.0), bounds=(-1, -2, 6, 2))
+    with_rays = navigation_map(
+        wall, NavigationParams(floor_height=0.0), origins=origins, bounds=(-1, -2, 6, 2)
+    )
     assert state_at(without, 2.5, 0.0) == -1
     assert state_at(with_rays, 2.5, 0.0) == 0 and state_at(with_rays, 5.0, 0.0) == 100

@@ -244,7 +244,8 @@ def test_actuated_variant() -> None:
     scan = survey.actuated_scans[0]
     assert scan.frame_id == "tilt_laser"
     mount = survey.gt_rig.sensor("actuated")
-    assert mount.extra["joint"] == "tilt_joint" and mount.extra["joint_axis"] == [1.0, 0.0, 0.0]
+    assert mount.actuation is not None
+    assert mount.actuation.joint == "tilt_joint" and mount.actuation.joint_axis == (1.0, 0.0, 0.0)
     # reconstruct: base <- tilt_base <- Rx(theta(t)) <- laser, theta interpolated from JointStates
     jt = np.array([j.stamp for j in joints])
     theta = np.unwrap(np.array([j.positions[0] for j in joints]))

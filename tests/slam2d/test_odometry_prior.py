@@ -81,8 +81,8 @@ def test_odometry_samples_interpolate_and_report_gaps() -> None:
 
 
 def test_the_tf_chain_odom_to_base_link_is_used_when_there_is_no_odometry_topic() -> None:
-    from lasermap_cli.commands.slam2d import log_odometry
     from lasermap_cli.io.records import TransformSample
+    from lasermap_cli.io.sensors import resolve_odometry
     from lasermap_cli.io.tf import TransformBuffer
 
     samples = [
@@ -92,13 +92,14 @@ def test_the_tf_chain_odom_to_base_link_is_used_when_there_is_no_odometry_topic(
         for t in np.arange(0.0, 2.0, 0.05)
     ]
 
-    class _Log:  # the two things log_odometry asks of a log without an Odometry topic
+    class _Log:  # the two things resolve_odometry asks of a log without an Odometry topic
         def topics_of_type(self, msgtype: str) -> list[str]:
             return []
 
         def tf(self) -> TransformBuffer:
             return TransformBuffer(samples)
 
-    odometry, source = log_odometry(_Log(), None, "base_link", np.eye(4))
-    assert source == "/tf odom → base_link" and odometry is not None
+    found = resolve_odometry(_Log(), None, "base_link")  # type: ignore[arg-type]
+    assert found is not None and found.source == "/tf odom → base_link"
+    odometry = profiler_odometry((found.times, found.T_odom_body), found.T_body_base)
     assert np.allclose(odometry.motion(0.5, 1.0), [0.5, 0.0, 0.0])

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from lasermap_cli.commands.slam2d import _weak_stretches
 from lasermap_cli.slam2d import run_slam2d
+from lasermap_cli.slam2d.status import weak_stretches
 from tests.slam2d.walls import make_scans, room_walls
 
 
@@ -33,17 +33,17 @@ def test_a_featureless_corridor_is_reported_and_a_room_is_not() -> None:
     assert np.all(weakest < 5.0)
     assert np.nanmin([s.weakest_returns for s in in_room.status[1:]]) > 10.0
 
-    runs = _weak_stretches(in_corridor.status, 10.0, 1.0)
-    assert len(runs) == 1 and runs[0]["scans"] == len(in_corridor.status)
-    assert runs[0]["end"] - runs[0]["start"] > 3.5
-    assert _weak_stretches(in_room.status, 10.0, 1.0) == []
+    runs = weak_stretches(in_corridor.status, 10.0, 1.0)
+    assert len(runs) == 1 and runs[0].scans == len(in_corridor.status)
+    assert runs[0].end - runs[0].start > 3.5
+    assert weak_stretches(in_room.status, 10.0, 1.0) == []
     # shorter than the reporting duration: not listed
-    assert _weak_stretches(in_corridor.status[:20], 10.0, 1.0) == []
+    assert weak_stretches(in_corridor.status[:20], 10.0, 1.0) == []
 
 
 def test_failed_runs_are_grouped_with_their_first_reason() -> None:
-    from lasermap_cli.commands.slam2d import _failures
     from lasermap_cli.slam2d.slam import ScanStatus
+    from lasermap_cli.slam2d.status import failed_stretches
 
     def scan(t: float, matched: bool, reason: str = "") -> ScanStatus:
         return ScanStatus(t, matched, reason, 1.0, 0.01, 0, 0)
@@ -55,7 +55,7 @@ def test_failed_runs_are_grouped_with_their_first_reason() -> None:
         scan(0.3, True),
         scan(0.4, False, "match failed"),
     ]
-    assert _failures(status) == [
+    assert [f.failed_dict() for f in failed_stretches(status)] == [
         {"start": 0.1, "end": 0.2, "scans": 2, "reason": "no valid returns"},
         {"start": 0.4, "end": 0.4, "scans": 1, "reason": "match failed"},
     ]
