@@ -3,7 +3,8 @@
     result = run_slam2d(scans, Slam2dParams(), initial_pose=profiler_start_pose(T_base_profiler))
     trajectory = base_trajectory(result.times, result.poses, T_base_profiler)
 
-`run_slam2d` takes any iterable of `LaserScan` (no log reading inside); see `slam` for the steps.
+`run_slam2d` takes any iterable of `LaserScan` (no log reading inside); `tracker` holds the
+per-scan steps (the front end), `submaps` the submaps and the pose graph (the back end).
 
 Every stage works per beam or per grid cell on a few hundred to a few thousand of them, where
 numpy's fixed cost per call is most of the time; those loops (TSD sampling, ray-casting,
