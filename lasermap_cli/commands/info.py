@@ -9,7 +9,9 @@ import typer
 
 
 def info(
-    log: Path = typer.Argument(..., help="ROS 1 .bag, ROS 2 bag folder or .mcap file."),
+    log: Path = typer.Argument(
+        ..., help="ROS 1 .bag, ROS 2 bag folder, .mcap file or CARMEN log (.log/.clf[.gz])."
+    ),
     json_out: bool = typer.Option(
         False, "--json", help="Print machine-readable JSON (stable keys) instead of tables."
     ),

@@ -9,7 +9,9 @@ import typer
 
 def slam2d(
     log: Path = typer.Argument(
-        ..., exists=True, help="ROS 1 .bag, ROS 2 bag folder or .mcap file."
+        ...,
+        exists=True,
+        help="ROS 1 .bag, ROS 2 bag folder, .mcap file or CARMEN log (.log/.clf[.gz]).",
     ),
     out: Path = typer.Option(..., "--out", "-o", help="Output folder (created if missing)."),
     profiler_topic: str | None = typer.Option(

@@ -4,6 +4,11 @@ Formats:
 
 - ROS 1 ``.bag`` (uncompressed, bz2 or lz4 chunks) and ROS 2 bag directories (sqlite3 or
   MCAP storage, ``metadata.yaml``) are read with ``rosbags.highlevel.AnyReader``.
+- CARMEN text logs (``.log``/``.clf``, plain or gzip; `lasermap_cli.io.carmen`) look like a log
+  with one ``sensor_msgs/LaserScan`` topic per laser (``/scan`` in frame ``laser`` for the front
+  one), ``/odom`` (``nav_msgs/Odometry``) when the log's odometry is usable, and no tf:
+  `_CarmenBackend` serves the parsed records as rosbags message objects, so everything below
+  (topics, time checks, decoders) treats them as any other log.
 - Standalone ``.mcap`` files (profile ``ros2`` with CDR messages, or ``ros1``) are read with
   ``mcap.reader.make_reader``; their schemas (``ros2msg``/``ros1msg``/IDL text) are registered
   in a rosbags typestore and messages decoded with it. We use rosbags' deserialisers rather
@@ -21,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import io
 import logging
+import math
 import os
 import re
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -380,6 +386,101 @@ class _McapBackend(_Backend):
         self.stream.close()
 
 
+class _CarmenBackend(_Backend):
+    """A CARMEN log (`read_carmen`): its lasers as LaserScan topics and its usable odometry as
+    an Odometry topic, served in receive-time order as rosbags message objects (the reference
+    poses stay in `CarmenLog`)."""
+
+    kind = "carmen"
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(path)
+        from rosbags.typesys import Stores, get_typestore
+
+        from lasermap_cli.io.carmen import ODOMETRY_TOPIC, read_carmen
+
+        log = read_carmen(path)
+        self.types = get_typestore(Stores.LATEST).types
+        self.records: dict[str, list[tuple[int, Any]]] = {}
+        for topic, laser in log.lasers.items():
+            self.records[topic] = [
+                (round(t * 1e9), scan) for t, scan in zip(laser.receive, laser.scans, strict=True)
+            ]
+        if log.odometry:
+            self.records[ODOMETRY_TOPIC] = [
+                (round(t * 1e9), sample)
+                for t, sample in zip(log.odometry_receive, log.odometry, strict=True)
+            ]
+        for topic, rows in self.records.items():
+            msgtype = ODOMETRY if topic == ODOMETRY_TOPIC else LASER_SCAN
+            self.channels[topic] = _Channel(topic, msgtype, len(rows), rows[0][0], rows[-1][0])
+
+    def raw(
+        self, topics: Sequence[str], start_ns: int | None, stop_ns: int | None
+    ) -> Iterator[RawMessage]:
+        import heapq
+
+        lo = -(2**63) if start_ns is None else start_ns
+        hi = 2**63 if stop_ns is None else stop_ns
+        streams = [[(t, topic, r) for t, r in self.records[topic]] for topic in topics]
+        for t_ns, topic, record in heapq.merge(*streams, key=lambda row: row[0]):
+            if lo <= t_ns < hi:
+                yield topic, t_ns, record
+
+    def deserializer(self, topic: str) -> Deserialize:
+        return (
+            self._odometry_message
+            if self.channels[topic].msgtype == ODOMETRY
+            else self._scan_message
+        )
+
+    def _header(self, stamp: float, frame: str) -> Any:
+        sec = math.floor(stamp)
+        time = self.types["builtin_interfaces/msg/Time"](
+            sec=sec, nanosec=round((stamp - sec) * 1e9)
+        )
+        return self.types["std_msgs/msg/Header"](stamp=time, frame_id=frame)
+
+    def _scan_message(self, scan: Any) -> Any:
+        n = len(scan.ranges)
+        return self.types[LASER_SCAN](
+            header=self._header(scan.stamp, scan.frame_id),
+            angle_min=scan.angle_min,
+            angle_max=scan.angle_min + scan.angle_increment * (n - 1),
+            angle_increment=scan.angle_increment,
+            time_increment=scan.time_increment,
+            scan_time=scan.scan_time,
+            range_min=scan.range_min,
+            range_max=scan.range_max,
+            ranges=scan.ranges,
+            intensities=scan.intensities,
+        )
+
+    def _odometry_message(self, o: Any) -> Any:
+        t = self.types
+        x, y, z = (float(v) for v in o.translation)
+        qx, qy, qz, qw = (float(v) for v in o.rotation_xyzw)
+        pose = t["geometry_msgs/msg/Pose"](
+            position=t["geometry_msgs/msg/Point"](x=x, y=y, z=z),
+            orientation=t["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
+        )
+        zero = t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+        return t[ODOMETRY](
+            header=self._header(o.stamp, o.frame_id),
+            child_frame_id=o.child_frame,
+            pose=t["geometry_msgs/msg/PoseWithCovariance"](
+                pose=pose, covariance=o.covariance.ravel()
+            ),
+            twist=t["geometry_msgs/msg/TwistWithCovariance"](
+                twist=t["geometry_msgs/msg/Twist"](linear=zero, angular=zero),
+                covariance=np.zeros(36),
+            ),
+        )
+
+    def close(self) -> None:
+        self.records = {}
+
+
 def _corrupt(path: Path, err: BaseException) -> str:
     detail = str(err).strip().splitlines()[0] if str(err).strip() else err.__class__.__name__
     detail = re.sub(r"\(\s*['\"](.*?)['\"],?\s*\)", r"\1", detail)
@@ -657,7 +758,8 @@ def _ros2_storage(folder: Path) -> str:
 
 
 def open_log(path: str | os.PathLike[str]) -> Log:
-    """Open a ROS 1 bag, a ROS 2 bag directory or an MCAP file (see the module docstring)."""
+    """Open a ROS 1 bag, a ROS 2 bag directory, an MCAP file or a CARMEN log (see the module
+    docstring)."""
     p = Path(path)
     if not p.exists():
         raise LogError(f"log not found: {p}")
@@ -683,7 +785,13 @@ def open_log(path: str | os.PathLike[str]) -> Log:
         return Log(p, _RosbagsBackend(p, "ros2-sqlite3"))
     if not magic:
         raise LogError(f"{p} is empty")
-    raise LogError(f"{p} is not a ROS 1 bag, a ROS 2 bag or an MCAP file")
+    from lasermap_cli.io.carmen import is_carmen
+
+    if is_carmen(p):
+        return Log(p, _CarmenBackend(p))
+    raise LogError(
+        f"{p} is not a ROS 1 bag, a ROS 2 bag or an MCAP file, nor a CARMEN log (.log, .clf)"
+    )
 
 
 # ============================================================================ detection
