@@ -1,16 +1,18 @@
 """Semi-rigid SLAM (Elseberg, Borrmann, Nüchter 2012/2013): a 6-DoF pose per scanner slice,
 optimised until the cloud agrees with itself.
 
-`refine_trajectory` is the entry point (arrays in, refined slice poses and per-iteration figures
-out; ``lasermap refine`` in `lasermap_cli.commands.refine` does the I/O). The steps live in small
-modules: `pairs` (closest points far apart in time, normals),
-`consistent` (LUM over sections), `linear` (block-sparse system and factorisation), `robust`
+`refine_trajectory` is the entry point (arrays and a `RefineParams` in, refined slice poses and
+per-iteration figures out; ``lasermap refine`` in `lasermap_cli.commands.refine` does the I/O);
+`semirigid.Refinement` owns the problem's state. The steps live in small modules: `pairs`
+(closest points far apart in time, normals), `consistent` (LUM over sections), `linear`
+(block-sparse system and factorisation), `terms` (chain, position prior, floor, gauge), `robust`
 (M-estimator weights), `ground` (floor plane), `poses` (interpolation and twist updates),
-`sections` (subsampling, section representatives).
+`sections` (subsampling, section representatives), `params` (the parameters).
 """
 
 from __future__ import annotations
 
+from lasermap_cli.semirigid.params import RefineParams
 from lasermap_cli.semirigid.semirigid import IterationStats, RefineResult, refine_trajectory
 
-__all__ = ["IterationStats", "RefineResult", "refine_trajectory"]
+__all__ = ["IterationStats", "RefineParams", "RefineResult", "refine_trajectory"]

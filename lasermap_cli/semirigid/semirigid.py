@@ -2,10 +2,11 @@
 
 Elseberg, Borrmann, Nüchter, "6DOF semi-rigid SLAM for mobile scanning", IROS 2012, and
 "Algorithmic solutions for computing precise maximum likelihood 3D point clouds from mobile laser
-scanning platforms", Remote Sensing 5(11), 2013. Two steps:
+scanning platforms", Remote Sensing 5(11), 2013; paper 002 §4.2–4.4. Two steps:
 
-1. (optional) globally consistent scan matching (LUM, `consistent.lum_links`) over sections of
-   ~100 slices treated rigidly, their corrections spread linearly to the slices in between;
+1. (optional) globally consistent scan matching (LUM, paper 002 eq. 5, `consistent.lum_links`)
+   over sections of ~100 slices treated rigidly, their corrections spread linearly to the slices
+   in between;
 2. the semi-rigid solve over every slice: point-to-plane terms between closest points recorded
    at least ``min_separation`` apart (the target on a flat patch of its own pass), terms between
    consecutive slices that keep their original relative motion (a random walk of the
@@ -14,9 +15,12 @@ scanning platforms", Remote Sensing 5(11), 2013. Two steps:
    prior at the gait's frequencies on the tilt and height (`gait`: the sway and nod carry on
    where the scan line cannot see them), a weak prior holding each rig position near the input
    trajectory, and a horizontal floor plane (an extra node whose height is free) that every
-   slice links to. Block-tridiagonal plus links, solved by preconditioned conjugate
+   slice links to (§4.4). Block-tridiagonal plus links, solved by preconditioned conjugate
    gradients (`linear`), re-paired in an outer loop until the steps become negligible or the
    pair RMS stops falling.
+
+Both steps are outer iterations of one `Refinement`: pair, build the normal equations, then the
+one shared step (`Refinement.step`: gauge → solve → floor → apply).
 
 The unknowns are corrections ``C_i`` (rigid motions of the map) per slice: the refined pose is
 ``T_i = C_i · T0_i``. A point keeps the input trajectory interpolated at its own time (the motion
@@ -34,7 +38,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,27 +54,28 @@ from lasermap_cli.semirigid.pairs import (
     neighbourhoods,
     time_blocks,
 )
-from lasermap_cli.semirigid.poses import (
-    apply_twists,
-    correction_steps,
-    interpolate_points,
-    node_interval,
-)
-from lasermap_cli.semirigid.robust import RobustKernel, robust_scale, robust_weights
+from lasermap_cli.semirigid.params import RefineParams
+from lasermap_cli.semirigid.poses import apply_twists, interpolate_points, node_interval
+from lasermap_cli.semirigid.robust import robust_scale, robust_weights
 from lasermap_cli.semirigid.sections import (
     nearest_section,
     section_representatives,
     spread_section_twists,
     voxel_subsample,
 )
+from lasermap_cli.semirigid.terms import (
+    chain_terms,
+    count_links,
+    gauge_terms,
+    ground_terms,
+    position_prior,
+)
 
-__all__ = ["IterationStats", "RefineResult", "refine_trajectory"]
+__all__ = ["IterationStats", "RefineParams", "RefineResult", "Refinement", "refine_trajectory"]
 
 logger = logging.getLogger(__name__)
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
-
-_GAUGE_WEIGHT = 1e12
 
 
 @dataclass(frozen=True)
@@ -96,6 +101,10 @@ class IterationStats:
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+    def small_step(self, params: RefineParams) -> bool:
+        """No pose moved more than ``tolerance_m`` nor turned more than ``tolerance_deg``."""
+        return self.max_step_m < params.tolerance_m and self.max_step_deg < params.tolerance_deg
 
     @classmethod
     def measure(
@@ -153,92 +162,336 @@ def _max_step(xi: F64) -> tuple[float, float]:
     )
 
 
-def _gauge(eq: NormalEquations, components: tuple[int, ...]) -> None:
-    info = np.zeros((1, 6, 6))
-    for c in components:
-        info[0, c, c] = _GAUGE_WEIGHT
-    eq.add_unary(np.zeros(1, np.int64), info, np.zeros((1, 6)))
+@dataclass(frozen=True)
+class PointSample:
+    """A subsample of the points as the input trajectory places them (centred map frame):
+    positions ``map`` (P, 3), log ``times`` (P,), ``nodes`` (P,) their slices, and ``rig``
+    (P, 3) the rig origin at each point's time."""
+
+    map: F64
+    times: F64
+    nodes: I64
+    rig: F64
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    @classmethod
+    def take(
+        cls, world: F64, times: F64, nodes: I64, sel: I64, node_times: F64, R0: F64, t0: F64
+    ) -> PointSample:
+        """The points ``sel`` of ``world`` (every point placed by the input poses ``R0``, ``t0``)."""
+        tp = times[sel]
+        rig = interpolate_points(node_times, R0, t0, tp, np.zeros((len(sel), 3)))
+        return cls(world[sel], tp, nodes[sel], rig)
 
 
-def _local_steps(R: F64, t: F64, pivots: F64) -> tuple[F64, F64]:
-    """Steps ``d_i = Log(C_i⁻¹ C_{i+1})`` of consecutive corrections about the rig positions
-    ``p_i`` and the matrices ``A_i = [[I, −[p_i]×], [0, I]]`` taking a map-frame twist to one
-    about ``p_i`` — so that a rotation of the rig about itself is not penalised as a large
-    translation of the map origin."""
-    RD = np.einsum("nji,njk->nik", R[:-1], R[1:])
-    tD = np.einsum("nji,nj->ni", R[:-1], t[1:] - t[:-1])
-    d = np.concatenate(
-        [np.einsum("nij,nj->ni", RD, pivots) + tD - pivots, correction_steps(R, t)[:, 3:]], axis=1
-    )
-    A = np.repeat(np.eye(6)[None], len(pivots), axis=0)
-    p = pivots
-    A[:, 0, 4], A[:, 0, 5] = p[:, 2], -p[:, 1]
-    A[:, 1, 3], A[:, 1, 5] = -p[:, 2], p[:, 0]
-    A[:, 2, 3], A[:, 2, 4] = p[:, 1], -p[:, 0]
-    return d, A
+class Refinement:
+    """The refinement problem and its state.
+
+    Owns the input trajectory (``R0``, ``t0`` in the map frame centred on the mean rig position
+    ``centre``), the point samples of both steps, the floor height, the gait prior and the
+    corrections ``C_i = (R_i, t_i)`` being estimated (identity at the start). Each outer
+    iteration (`sections_iteration`, `semirigid_iteration`) pairs the points as the current
+    corrections place them, builds the normal equations and takes one `step`."""
+
+    def __init__(
+        self,
+        points_base: F64,
+        times: F64,
+        node_of_point: I64,
+        node_times: F64,
+        poses: F64,
+        params: RefineParams,
+    ) -> None:
+        self.params = p = params
+        self.node_times = node_times
+        self.n_nodes = n = len(node_times)
+        self.centre = poses[:, :3, 3].mean(axis=0)
+        self.R0 = poses[:, :3, :3].copy()
+        self.t0 = poses[:, :3, 3] - self.centre
+        self.R = np.repeat(np.eye(3)[None], n, axis=0)
+        self.t = np.zeros((n, 3))
+        tilt, yaw = np.radians(p.smooth_tilt_deg), np.radians(p.smooth_yaw_deg)
+        self.smooth = np.array(
+            [p.smooth_horizontal, p.smooth_horizontal, p.smooth_vertical, tilt, tilt, yaw]
+        )
+        # points: subsampled per section and voxel (each pass keeps its own sample)
+        world = interpolate_points(node_times, self.R0, self.t0, times, points_base)
+        sel_sec = (
+            voxel_subsample(world, node_of_point // max(p.section_every, 1), p.section_voxel)
+            if p.section_iterations > 0
+            else np.zeros(0, np.int64)
+        )
+        sel_sr = voxel_subsample(world, node_of_point, p.semirigid_voxel)
+        args = (node_times, self.R0, self.t0)
+        self.sections = PointSample.take(world, times, node_of_point, sel_sec, *args)
+        self.semirigid = PointSample.take(world, times, node_of_point, sel_sr, *args)
+        del world
+        self.reps = section_representatives(n, p.section_every)
+        self.section_of_point = nearest_section(self.sections.nodes, self.reps)
+        # semi-rigid points move with the corrections of the two slices around their own time
+        lo, alpha = node_interval(node_times, self.semirigid.times)
+        self.blend = Blend(lo.astype(np.int64), alpha)
+        self.floor_z = self._initial_floor()
+        # the floor levels the cloud; z is then held by the position prior
+        self.gauge: tuple[int, ...] = (0, 1, 2, 3, 4, 5) if self.floor_z is None else (0, 1, 5)
+        self.step_hz = (
+            estimate_step_frequency(node_times, self.R0, self.t0)
+            if p.gait_step_hz == "auto"
+            else p.gait_step_hz
+        )
+        self.gait = (
+            None
+            if self.step_hz is None
+            else GaitPrior.build(
+                node_times,
+                self.R0,
+                self.t0,
+                self.step_hz,
+                sigma_tilt=np.radians(p.gait_tilt_sigma_deg),
+                sigma_height=p.gait_height_sigma,
+            )
+        )
+        self._around: I64 | None = None
+
+    # --- placing points by the current corrections
+    def placed(self, points: F64, nodes: I64) -> F64:
+        """Map positions of ``points`` each moved by its own slice's correction."""
+        return np.einsum("nij,nj->ni", self.R[nodes], points) + self.t[nodes]
+
+    def blended(self, points: F64) -> F64:
+        """Map positions of the semi-rigid ``points``: the blend of the two corrections."""
+        lo, alpha = self.blend.lo, self.blend.alpha
+        assert alpha is not None
+        a = np.einsum("nij,nj->ni", self.R[lo], points) + self.t[lo]
+        b = np.einsum("nij,nj->ni", self.R[lo + 1], points) + self.t[lo + 1]
+        return a + alpha[:, None] * (b - a)
+
+    # --- the floor
+    def _initial_floor(self) -> float | None:
+        """The floor height in the centred frame: given, estimated below the rig, or None."""
+        p = self.params
+        if not p.ground:
+            return None
+        if p.floor_height is not None:
+            return float(p.floor_height) - float(self.centre[2])
+        s = self.semirigid
+        cand = floor_candidates(s.map, s.rig, radius=p.ground_radius, below=p.ground_below)
+        floor_z = estimate_floor_height(s.map[cand])
+        if floor_z is None:
+            logger.warning("no floor found below the rig; ground constraint off")
+        return floor_z
+
+    def _floor_points(self, world: F64, rig: F64, distance: float) -> I64:
+        """Indices of the points where the floor is expected and within ``distance`` of it."""
+        assert self.floor_z is not None
+        p = self.params
+        cand = floor_candidates(world, rig, radius=p.ground_radius, below=p.ground_below)
+        cand &= np.abs(world[:, 2] - self.floor_z) < distance
+        return np.flatnonzero(cand)
+
+    # --- the shared parts of both steps
+    def equations(self, nodes: int, *, chain: int | None = None) -> NormalEquations:
+        """Empty normal equations over ``nodes`` twists, and the floor's node when there is one."""
+        return NormalEquations(nodes + (1 if self.floor_z is not None else 0), chain=chain)
+
+    def motion_terms(self, eq: NormalEquations, nodes: I64 | None = None) -> None:
+        """The slice chain, the gait prior (every slice only) and the position prior over the
+        corrections of ``nodes`` (the section representatives), or of every slice (None)."""
+        p = self.params
+        if nodes is None:
+            R, t, t0, dt = self.R, self.t, self.t0, np.diff(self.node_times)
+        else:
+            R, t, t0, dt = (
+                self.R[nodes],
+                self.t[nodes],
+                self.t0[nodes],
+                np.diff(self.node_times[nodes]),
+            )
+        chain_terms(eq, R, t, t0[:-1], dt, self.smooth)
+        if nodes is None and self.gait is not None:
+            self.gait.add_terms(eq, R, t)
+        if p.prior_translation > 0:
+            position_prior(eq, R, t, t0, p.prior_translation)
+
+    def step(self, eq: NormalEquations, spread: Callable[[F64], F64] | None = None) -> F64:
+        """One Gauss–Newton step: gauge → solve → floor → apply.
+
+        Fixes the gauge, solves ``eq`` for the twists, moves the floor by its node's height
+        (unless the floor height was given) and applies the twists to the corrections —
+        ``spread`` maps them to every slice (the sections' hat functions) where ``eq`` holds
+        fewer nodes. Returns the twists of the nodes of ``eq`` without the floor's."""
+        gauge_terms(eq, self.gauge)
+        xi = eq.solve(rtol=self.params.solver_tolerance)
+        if self.floor_z is not None:
+            if self.params.floor_height is None:
+                self.floor_z += float(xi[-1, 2])
+            xi = xi[:-1]
+        self.R, self.t = apply_twists(self.R, self.t, xi if spread is None else spread(xi))
+        return xi
+
+    # --- step 1: globally consistent scan matching over sections (LUM, paper 002 eq. 5)
+    def sections_iteration(self, iteration: int) -> IterationStats:
+        """Pair the section points, link the sections (`lum_links`), and step."""
+        clock = time.perf_counter()
+        p, s, reps = self.params, self.sections, self.reps
+        world = self.placed(s.map, s.nodes)
+        ia, ib, dist = closest_pairs(
+            world,
+            s.times,
+            max_distance=p.match_distance,
+            min_separation=p.min_separation,
+            workers=p.workers,
+        )
+        scale = robust_scale(dist, floor=p.min_sigma)
+        w = robust_weights(dist, scale, p.robust_kernel, p.robust_c)
+        sec = self.section_of_point
+        links, _sigma = lum_links(
+            sec[ia],
+            sec[ib],
+            world[ia],
+            world[ib],
+            w,
+            min_pairs=p.section_min_pairs,
+            min_sigma=p.min_sigma,
+        )
+        eq = self.equations(len(reps))
+        eq.add_links(links.lo, links.hi, links.info, links.grad)
+        n_ground = self._section_floor_terms(eq, world)
+        self.motion_terms(eq, reps)
+        xi = self.step(eq, lambda x: spread_section_twists(x, reps, self.n_nodes))
+        return IterationStats.measure(
+            "sections",
+            iteration,
+            links=len(links.lo),
+            pairs=len(ia),
+            ground_pairs=n_ground,
+            residuals=dist,
+            robust_scale_m=scale,
+            weights=w,
+            twists=xi,
+            started=clock,
+        )
+
+    def _section_floor_terms(self, eq: NormalEquations, world: F64) -> int:
+        """Floor terms of the sections seeing enough of it; returns how many points link."""
+        if self.floor_z is None:
+            return 0
+        p, s, sec = self.params, self.sections, self.section_of_point
+        g = self._floor_points(world, self.placed(s.rig, s.nodes), p.match_distance)
+        if len(g) <= 100:
+            return 0
+        rz = world[g, 2] - self.floor_z
+        gs = robust_scale(rz, floor=p.min_sigma)
+        gw = robust_weights(rz, gs, p.robust_kernel, p.robust_c) / gs**2
+        counts = np.bincount(sec[g], minlength=len(self.reps))
+        ok = counts[sec[g]] >= min(p.section_min_pairs, 50)
+        ground_terms(eq, Blend(sec[g][ok]), world[g][ok], self.floor_z, gw[ok])
+        return int(ok.sum())
+
+    # --- step 2: the semi-rigid solve over every slice pose
+    def _neighbourhoods(self) -> I64:
+        """Each semi-rigid point's neighbours in its own time block, fixed at the first use: a
+        pair's target must lie on a flat patch of its own pass (inside a block the refinement
+        moves points almost rigidly; their flatness is re-evaluated, as the gait's deformation
+        of a block is taken out)."""
+        if self._around is None:
+            p, s = self.params, self.semirigid
+            self._around = neighbourhoods(
+                self.blended(s.map),
+                time_blocks(s.times, p.min_separation),
+                neighbours=p.normal_neighbours,
+                workers=p.workers,
+            )
+        return self._around
+
+    def semirigid_iteration(self, iteration: int) -> IterationStats:
+        """Pair every slice's points (point-to-plane on flat targets), add the floor, the
+        motion terms, and step."""
+        clock = time.perf_counter()
+        p, s, blend = self.params, self.semirigid, self.blend
+        around = self._neighbourhoods()
+        world = self.blended(s.map)
+        ia, ib, _ = closest_pairs(
+            world,
+            s.times,
+            max_distance=p.semirigid_match_distance,
+            min_separation=p.min_separation,
+            workers=p.workers,
+        )
+        g = np.zeros(0, np.int64)
+        if self.floor_z is not None:
+            g = self._floor_points(world, self.blended(s.rig), p.semirigid_match_distance)
+        # normals and flatness of the points that need them: pair targets, floor candidates
+        wanted = np.zeros(len(world), bool)
+        wanted[ib] = True
+        wanted[g] = True
+        need = np.flatnonzero(wanted)
+        normals = np.zeros_like(world)
+        flat = np.zeros(len(world), bool)
+        normals[need], planarity = estimate_normals(world, around[need])
+        flat[need] = planarity >= p.min_planarity
+        ia, ib = ia[flat[ib]], ib[flat[ib]]
+        g = g[flat[g] & (np.abs(normals[g, 2]) > 0.9)]
+        nb = normals[ib]
+        r0 = np.einsum("ij,ij->i", nb, world[ia] - world[ib])
+        scale = robust_scale(r0, floor=p.min_sigma)
+        rw = robust_weights(r0, scale, p.robust_kernel, p.robust_c)
+        J = point_jacobians(nb, 0.5 * (world[ia] + world[ib]))
+        assert blend.alpha is not None
+        eq = self.equations(self.n_nodes, chain=self.n_nodes)
+        eq.add_blended_terms(
+            Blend(blend.lo[ia], blend.alpha[ia]),
+            Blend(blend.lo[ib], blend.alpha[ib]),
+            J,
+            r0,
+            rw / scale**2,
+        )
+        n_links = count_links(s.nodes[ia], s.nodes[ib], self.n_nodes)
+        if self.floor_z is not None and len(g) > 100:
+            rz = world[g, 2] - self.floor_z
+            gw = robust_weights(rz, scale, p.robust_kernel, p.robust_c) / scale**2
+            ground_terms(eq, Blend(blend.lo[g], blend.alpha[g]), world[g], self.floor_z, gw)
+        self.motion_terms(eq)
+        xi = self.step(eq)
+        return IterationStats.measure(
+            "semirigid",
+            iteration,
+            links=n_links,
+            pairs=len(ia),
+            ground_pairs=len(g),
+            residuals=r0,
+            robust_scale_m=scale,
+            weights=rw,
+            twists=xi,
+            started=clock,
+        )
+
+    # --- the outcome
+    def poses(self) -> F64:
+        """The refined ``T_map_base`` (N, 4, 4): ``C_i · T0_i`` back in the uncentred map."""
+        out = np.zeros((self.n_nodes, 4, 4))
+        out[:, :3, :3] = np.einsum("nij,njk->nik", self.R, self.R0)
+        out[:, :3, 3] = np.einsum("nij,nj->ni", self.R, self.t0) + self.t + self.centre
+        out[:, 3, 3] = 1.0
+        return out
+
+    def floor_height(self) -> float | None:
+        """The floor's map z (None without the ground constraint)."""
+        return None if self.floor_z is None else self.floor_z + float(self.centre[2])
 
 
-def _chain(eq: NormalEquations, R: F64, t: F64, pivots: F64, dt: F64, sigma: F64) -> None:
-    """Terms keeping consecutive nodes' original relative motion: ``e_iᵀ Λ_i e_i`` with
-    ``e_i = A_i(ξ_{i+1} − ξ_i) + d_i``, ``Λ_i = diag(1/(σ²Δt_i))`` (a random walk of the
-    correction, ``σ`` per map axis: x, y, z, then rotations about x, y, z), both taken about
-    the rig position (`_local_steps`)."""
-    n = len(dt)
-    if n == 0:
-        return
-    d, A = _local_steps(R, t, pivots)
-    lam = 1.0 / (np.maximum(dt, 1e-6)[:, None] * np.asarray(sigma, np.float64) ** 2)
-    info = np.einsum("nki,nk,nkj->nij", A, lam, A)
-    grad = -np.einsum("nki,nk,nk->ni", A, lam, d)
-    lo = np.arange(n, dtype=np.int64)
-    # residual −A(ξ_lo − ξ_hi) + d: J = −A, r = d → info AᵀΛA, grad −AᵀΛd
-    eq.add_links(lo, lo + 1, info, grad)
-
-
-def _position_prior(eq: NormalEquations, R: F64, t: F64, t0: F64, sigma: float) -> None:
-    """Weak terms ``|p_i − p0_i|²/σ²`` holding each rig position near the initial trajectory's
-    (the planar SLAM is globally consistent in x, y; its constant height is the mean height):
-    this anchors the slow modes the cloud cannot see — sliding along a corridor, a common height
-    — while σ of a few cm leaves the gait's centimetre bob and sway to the point terms."""
-    p = np.einsum("nij,nj->ni", R, t0) + t
-    r = p - t0
-    J = np.zeros((len(p), 3, 6))
-    J[:, :, :3] = np.eye(3)
-    # δp = δt + ω × p = δt − [p]× ω
-    J[:, 0, 4], J[:, 0, 5] = p[:, 2], -p[:, 1]
-    J[:, 1, 3], J[:, 1, 5] = -p[:, 2], p[:, 0]
-    J[:, 2, 3], J[:, 2, 4] = p[:, 1], -p[:, 0]
-    w = 1.0 / sigma**2
-    eq.add_unary(
-        np.arange(len(p), dtype=np.int64),
-        w * np.einsum("nki,nkj->nij", J, J),
-        w * np.einsum("nki,nk->ni", J, r),
-    )
-
-
-def _ground_terms(
-    eq: NormalEquations, slices: Blend, points: F64, floor_z: float, weights: F64
-) -> None:
-    """Point-to-plane terms ``w ((z − h) + J(ξ_slices − ξ_floor))²``, ``J = [e_z, u × e_z]``,
-    to the floor plane: an extra node (the last) whose height is free and whose other
-    components are held, so the plane levels the cloud while its height follows the position
-    prior. ``slices``: the node (or the blend of two) each point moves with."""
-    n = np.zeros_like(points)
-    n[:, 2] = 1.0
-    J = point_jacobians(n, points)
-    floor = Blend(np.full(len(points), eq.n - 1, dtype=np.int64))
-    eq.add_blended_terms(slices, floor, J, points[:, 2] - floor_z, weights)
-    hold = np.zeros((1, 6, 6))
-    for c in (0, 1, 3, 4, 5):
-        hold[0, c, c] = _GAUGE_WEIGHT
-    eq.add_unary(np.array([eq.n - 1]), hold, np.zeros((1, 6)))
-
-
-def _count_links(a: I64, b: I64, n: int) -> int:
-    """Distinct slice pairs among point pairs (slices ``a[k]``, ``b[k]``)."""
-    keep = a != b
-    key = np.sort(np.minimum(a, b)[keep] * n + np.maximum(a, b)[keep])
-    return int(len(key) > 0) + int(np.count_nonzero(key[1:] != key[:-1]))
+def _check_inputs(points_base: F64, node_times: F64, params: RefineParams) -> None:
+    if len(node_times) < 2:
+        raise StageError("refinement needs at least two scanner slices")
+    if len(points_base) == 0:
+        raise StageError("refinement needs points; the slices are empty")
+    if np.any(np.diff(node_times) <= 0):
+        raise StageError("slice times are not strictly increasing")
+    hz = params.gait_step_hz
+    if not (hz is None or hz == "auto") and not (isinstance(hz, (int, float)) and hz > 0):
+        raise StageError(f"the gait's step frequency must be positive, auto or None, not {hz!r}")
 
 
 def refine_trajectory(
@@ -247,38 +500,8 @@ def refine_trajectory(
     node_of_point: I64,
     node_times: F64,
     poses: F64,
+    params: RefineParams,
     *,
-    section_every: int = 100,
-    section_min_pairs: int = 250,
-    section_iterations: int = 0,
-    section_voxel: float = 0.2,
-    match_distance: float = 0.25,
-    min_separation: float = 1.5,
-    semirigid_iterations: int = 10,
-    semirigid_voxel: float = 0.1,
-    semirigid_match_distance: float = 0.1,
-    smooth_horizontal: float = 0.01,
-    smooth_vertical: float = 0.03,
-    smooth_yaw_deg: float = 0.3,
-    smooth_tilt_deg: float = 3.0,
-    normal_neighbours: int = 10,
-    min_planarity: float = 0.7,
-    robust_kernel: RobustKernel = "cauchy",
-    robust_c: float = 1.5,
-    min_sigma: float = 0.003,
-    ground: bool = True,
-    ground_radius: float = 3.0,
-    ground_below: float = 0.5,
-    floor_height: float | None = None,
-    prior_translation: float = 0.05,
-    gait_step_hz: float | Literal["auto"] | None = "auto",
-    gait_tilt_sigma_deg: float = 30.0,
-    gait_height_sigma: float = 0.3,
-    tolerance_m: float = 2e-4,
-    tolerance_deg: float = 0.005,
-    rms_tolerance: float = 0.03,
-    solver_tolerance: float = 1e-3,
-    workers: int = -1,
     progress: Callable[[int], None] | None = None,
 ) -> RefineResult:
     """Deform the trajectory in 6 DoF until the cloud agrees with itself.
@@ -286,111 +509,24 @@ def refine_trajectory(
     points_base: (P, 3) points in base_link (the scanner extrinsic applied); times: (P,) their
     log times; node_of_point: (P,) the slice each point belongs to (index into ``node_times``);
     node_times: (N,) one time per slice, increasing; poses: (N, 4, 4) initial ``T_map_base`` at
-    ``node_times``. Distances in metres, times in seconds. ``floor_height`` (map z) overrides
-    the estimate of the ground constraint. ``progress`` is advanced once per outer iteration
-    (``section_iterations + semirigid_iterations`` in all, fewer when converged early).
-    Returns the refined poses at ``node_times`` with per-iteration figures.
+    ``node_times``. Distances in metres, times in seconds. ``progress`` is advanced once per
+    outer iteration (``section_iterations + semirigid_iterations`` in all, fewer when converged
+    early). Returns the refined poses at ``node_times`` with per-iteration figures.
     """
     node_times = np.asarray(node_times, np.float64)
-    n_nodes = len(node_times)
-    if n_nodes < 2:
-        raise StageError("refinement needs at least two scanner slices")
-    if len(points_base) == 0:
-        raise StageError("refinement needs points; the slices are empty")
-    if np.any(np.diff(node_times) <= 0):
-        raise StageError("slice times are not strictly increasing")
-    if not (gait_step_hz is None or gait_step_hz == "auto") and not (
-        isinstance(gait_step_hz, (int, float)) and gait_step_hz > 0
-    ):
-        raise StageError(
-            f"the gait's step frequency must be positive, auto or None, not {gait_step_hz!r}"
-        )
-    node_of_point = np.asarray(node_of_point, np.int64)
-    centre = poses[:, :3, 3].mean(axis=0)
-    R0 = poses[:, :3, :3].copy()
-    t0 = poses[:, :3, 3] - centre
-    # the unknowns: a correction C_i = (R, t) per slice, T_i = C_i · T0_i (identity at start)
-    R = np.repeat(np.eye(3)[None], n_nodes, axis=0)
-    t = np.zeros((n_nodes, 3))
-    dt_nodes = np.diff(node_times)
-    tilt, yaw = np.radians(smooth_tilt_deg), np.radians(smooth_yaw_deg)
-    smooth = np.array([smooth_horizontal, smooth_horizontal, smooth_vertical, tilt, tilt, yaw])
-
-    # --- points: subsample per section and voxel (each pass keeps its own sample)
-    world = interpolate_points(node_times, R0, t0, times, points_base)
-    section_group = node_of_point // max(section_every, 1)
-    sel_sec = (
-        voxel_subsample(world, section_group, section_voxel)
-        if section_iterations > 0
-        else np.zeros(0, np.int64)
-    )
-    sel_sr = voxel_subsample(world, node_of_point, semirigid_voxel)
-    gauge: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
-
-    def subset(sel: I64) -> tuple[F64, F64, I64, F64]:
-        """Points of ``sel`` in the map by the initial trajectory, times, slices, rig origins."""
-        tp = times[sel]
-        rig = interpolate_points(node_times, R0, t0, tp, np.zeros((len(sel), 3)))
-        return world[sel], tp, node_of_point[sel], rig
-
-    q_sec, tm_sec, nd_sec, rig_sec = subset(sel_sec)
-    q_sr, tm_sr, nd_sr, rig_sr = subset(sel_sr)
-    del world
-
-    def place(q: F64, nodes: I64) -> F64:
-        """Current map positions: each point moved by its own slice's correction."""
-        return np.einsum("nij,nj->ni", R[nodes], q) + t[nodes]
-
-    # semi-rigid points move with the corrections of the two slices around their own time
-    lo_sr, alpha_sr = node_interval(node_times, tm_sr)
-    lo_sr = lo_sr.astype(np.int64)
-
-    def place_blended(q: F64) -> F64:
-        """Current map positions of semi-rigid points: the blend of the two corrections."""
-        a = np.einsum("nij,nj->ni", R[lo_sr], q) + t[lo_sr]
-        b = np.einsum("nij,nj->ni", R[lo_sr + 1], q) + t[lo_sr + 1]
-        return a + alpha_sr[:, None] * (b - a)
-
-    floor_z: float | None = None
-    if ground:
-        if floor_height is not None:
-            floor_z = float(floor_height) - float(centre[2])
-        else:
-            cand = floor_candidates(q_sr, rig_sr, radius=ground_radius, below=ground_below)
-            floor_z = estimate_floor_height(q_sr[cand])
-            if floor_z is None:
-                logger.warning("no floor found below the rig; ground constraint off")
-        if floor_z is not None:
-            gauge = (0, 1, 5)  # the floor levels the cloud; z is held by the position prior
-    ground_sec = floor_z is not None
-    step_hz = (
-        estimate_step_frequency(node_times, R0, t0) if gait_step_hz == "auto" else gait_step_hz
-    )
-    gait = (
-        None
-        if step_hz is None
-        else GaitPrior.build(
-            node_times,
-            R0,
-            t0,
-            step_hz,
-            sigma_tilt=np.radians(gait_tilt_sigma_deg),
-            sigma_height=gait_height_sigma,
-        )
+    _check_inputs(points_base, node_times, params)
+    problem = Refinement(
+        points_base, times, np.asarray(node_of_point, np.int64), node_times, poses, params
     )
     logger.info(
         "refine: %d slices, %d points (%d for sections, %d semi-rigid), floor %s, gait %s",
-        n_nodes,
+        problem.n_nodes,
         len(points_base),
-        len(sel_sec),
-        len(sel_sr),
-        "off" if floor_z is None else f"{floor_z + centre[2]:.3f} m",
-        "off" if step_hz is None else f"{step_hz:.2f} steps/s",
+        len(problem.sections),
+        len(problem.semirigid),
+        "off" if problem.floor_z is None else f"{problem.floor_height():.3f} m",
+        "off" if problem.step_hz is None else f"{problem.step_hz:.2f} steps/s",
     )
-
-    reps = section_representatives(n_nodes, section_every)
-    sec_of_point = nearest_section(nd_sec, reps)
-    rig_sec_idx = np.arange(len(q_sec))
     history: list[IterationStats] = []
 
     def record(stats: IterationStats) -> None:
@@ -400,175 +536,31 @@ def refine_trajectory(
         if progress is not None:
             progress(1)
 
-    converged = False
-
-    # --- step 1: globally consistent scan matching over sections (LUM)
-    for it in range(section_iterations):
-        clock = time.perf_counter()
-        world = place(q_sec, nd_sec)
-        ia, ib, dist = closest_pairs(
-            world,
-            tm_sec,
-            max_distance=match_distance,
-            min_separation=min_separation,
-            workers=workers,
-        )
-        scale = robust_scale(dist, floor=min_sigma)
-        w = robust_weights(dist, scale, robust_kernel, robust_c)
-        links, _sigma = lum_links(
-            sec_of_point[ia],
-            sec_of_point[ib],
-            world[ia],
-            world[ib],
-            w,
-            min_pairs=section_min_pairs,
-            min_sigma=min_sigma,
-        )
-        eq = NormalEquations(len(reps) + (1 if floor_z is not None else 0))
-        eq.add_links(links.lo, links.hi, links.info, links.grad)
-        n_ground = 0
-        if ground_sec and floor_z is not None:
-            rig = place(rig_sec, nd_sec)
-            cand = floor_candidates(world, rig, radius=ground_radius, below=ground_below)
-            cand &= np.abs(world[:, 2] - floor_z) < match_distance
-            g = rig_sec_idx[cand]
-            if len(g) > 100:
-                rz = world[g, 2] - floor_z
-                gs = robust_scale(rz, floor=min_sigma)
-                gw = robust_weights(rz, gs, robust_kernel, robust_c) / gs**2
-                counts = np.bincount(sec_of_point[g], minlength=len(reps))
-                ok = counts[sec_of_point[g]] >= min(section_min_pairs, 50)
-                n_ground = int(ok.sum())
-                _ground_terms(eq, Blend(sec_of_point[g][ok]), world[g][ok], floor_z, gw[ok])
-        _chain(
-            eq,
-            R[reps],
-            t[reps],
-            t0[reps][:-1],
-            np.diff(node_times[reps]),
-            smooth,
-        )
-        if prior_translation > 0:
-            _position_prior(eq, R[reps], t[reps], t0[reps], prior_translation)
-        _gauge(eq, gauge)
-        xi_sec = eq.solve(rtol=solver_tolerance)
-        if floor_z is not None:
-            floor_z += float(xi_sec[-1, 2]) if floor_height is None else 0.0
-            xi_sec = xi_sec[: len(reps)]
-        xi = spread_section_twists(xi_sec, reps, n_nodes)
-        R, t = apply_twists(R, t, xi)
-        stats = IterationStats.measure(
-            "sections",
-            it,
-            links=len(links.lo),
-            pairs=len(ia),
-            ground_pairs=n_ground,
-            residuals=dist,
-            robust_scale_m=scale,
-            weights=w,
-            twists=xi_sec,
-            started=clock,
-        )
+    for it in range(params.section_iterations):
+        stats = problem.sections_iteration(it)
         record(stats)
-        if stats.max_step_m < tolerance_m and stats.max_step_deg < tolerance_deg:
+        if stats.small_step(params):
             break
-
-    # --- step 2: semi-rigid optimisation over every slice pose
-    # a pair's target must lie on a flat patch of its own pass (neighbourhoods fixed at the
-    # start: inside a time block the refinement moves points almost rigidly; their flatness
-    # is re-evaluated, as the gait's deformation of a block is taken out)
-    around = neighbourhoods(
-        place_blended(q_sr),
-        time_blocks(tm_sr, min_separation),
-        neighbours=normal_neighbours,
-        workers=workers,
-    )
+    converged = False
     previous_rms: float | None = None
-    for it in range(semirigid_iterations):
-        clock = time.perf_counter()
-        world = place_blended(q_sr)
-        ia, ib, _ = closest_pairs(
-            world,
-            tm_sr,
-            max_distance=semirigid_match_distance,
-            min_separation=min_separation,
-            workers=workers,
-        )
-        g = np.zeros(0, np.int64)
-        if floor_z is not None:
-            rig = place_blended(rig_sr)
-            cand = floor_candidates(world, rig, radius=ground_radius, below=ground_below)
-            cand &= np.abs(world[:, 2] - floor_z) < semirigid_match_distance
-            g = np.flatnonzero(cand)
-        # normals and flatness of the points that need them: pair targets, floor candidates
-        wanted = np.zeros(len(world), bool)
-        wanted[ib] = True
-        wanted[g] = True
-        need = np.flatnonzero(wanted)
-        normals = np.zeros_like(world)
-        flat = np.zeros(len(world), bool)
-        normals[need], planarity = estimate_normals(world, around[need])
-        flat[need] = planarity >= min_planarity
-        ia, ib = ia[flat[ib]], ib[flat[ib]]
-        g = g[flat[g] & (np.abs(normals[g, 2]) > 0.9)]
-        nb = normals[ib]
-        r0 = np.einsum("ij,ij->i", nb, world[ia] - world[ib])
-        scale = robust_scale(r0, floor=min_sigma)
-        rw = robust_weights(r0, scale, robust_kernel, robust_c)
-        J = point_jacobians(nb, 0.5 * (world[ia] + world[ib]))
-        eq = NormalEquations(n_nodes + (1 if floor_z is not None else 0), chain=n_nodes)
-        eq.add_blended_terms(
-            Blend(lo_sr[ia], alpha_sr[ia]), Blend(lo_sr[ib], alpha_sr[ib]), J, r0, rw / scale**2
-        )
-        n_links = _count_links(nd_sr[ia], nd_sr[ib], n_nodes)
-        n_ground = len(g)
-        if floor_z is not None and n_ground > 100:
-            rz = world[g, 2] - floor_z
-            gw = robust_weights(rz, scale, robust_kernel, robust_c) / scale**2
-            _ground_terms(eq, Blend(lo_sr[g], alpha_sr[g]), world[g], floor_z, gw)
-        _chain(eq, R, t, t0[:-1], dt_nodes, smooth)
-        if gait is not None:
-            gait.add_terms(eq, R, t)
-        if prior_translation > 0:
-            _position_prior(eq, R, t, t0, prior_translation)
-        _gauge(eq, gauge)
-        xi = eq.solve(rtol=solver_tolerance)
-        if floor_z is not None:
-            floor_z += float(xi[-1, 2]) if floor_height is None else 0.0
-            xi = xi[:n_nodes]
-        R, t = apply_twists(R, t, xi)
-        stats = IterationStats.measure(
-            "semirigid",
-            it,
-            links=n_links,
-            pairs=len(ia),
-            ground_pairs=n_ground,
-            residuals=r0,
-            robust_scale_m=scale,
-            weights=rw,
-            twists=xi,
-            started=clock,
-        )
+    for it in range(params.semirigid_iterations):
+        stats = problem.semirigid_iteration(it)
         record(stats)
-        rms = stats.rms_m
-        small_step = stats.max_step_m < tolerance_m and stats.max_step_deg < tolerance_deg
         # converged: the steps are negligible, or the last one barely lowered the residuals
-        if small_step or (previous_rms is not None and rms > (1.0 - rms_tolerance) * previous_rms):
+        stalled = (
+            previous_rms is not None and stats.rms_m > (1.0 - params.rms_tolerance) * previous_rms
+        )
+        if stats.small_step(params) or stalled:
             converged = True
             break
-        previous_rms = rms
-
-    out = np.zeros((n_nodes, 4, 4))
-    out[:, :3, :3] = np.einsum("nij,njk->nik", R, R0)
-    out[:, :3, 3] = np.einsum("nij,nj->ni", R, t0) + t + centre
-    out[:, 3, 3] = 1.0
+        previous_rms = stats.rms_m
     return RefineResult(
         node_times=node_times,
-        poses=out,
+        poses=problem.poses(),
         iterations=history,
-        floor_height=None if floor_z is None else floor_z + float(centre[2]),
-        points_sections=len(sel_sec),
-        points_semirigid=len(sel_sr),
+        floor_height=problem.floor_height(),
+        points_sections=len(problem.sections),
+        points_semirigid=len(problem.semirigid),
         converged=converged,
-        gait_step_hz=step_hz,
+        gait_step_hz=problem.step_hz,
     )

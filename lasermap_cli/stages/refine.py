@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lasermap_cli.cloud import Cloud
+from lasermap_cli.config.base import params_from
 from lasermap_cli.config.gating import GatingConfig
 from lasermap_cli.config.refine import RefineConfig
 from lasermap_cli.errors import StageError
@@ -24,8 +25,8 @@ from lasermap_cli.io.records import PointSlice
 from lasermap_cli.io.sensors import SensorOptions, resolve_sensors
 from lasermap_cli.io.trajectories import read_tum, write_tum
 from lasermap_cli.pipeline import ProgressFactory, Section, StageContext
-from lasermap_cli.semirigid import refine_trajectory
-from lasermap_cli.semirigid.semirigid import IterationStats, RefineResult
+from lasermap_cli.semirigid import IterationStats, RefineParams, refine_trajectory
+from lasermap_cli.semirigid.semirigid import RefineResult
 from lasermap_cli.unwind import unwind_slices
 
 __all__ = ["OUTPUTS", "refine", "run"]
@@ -141,8 +142,8 @@ def refine(
             points.node_of_point,
             points.nodes,
             poses0,
+            params_from(config, RefineParams),
             progress=advance,
-            **config.model_dump(exclude={"figure_points"}),
         )
     refined = _padded(points.nodes, poses0, result.poses, initial, points.times)
     out.mkdir(parents=True, exist_ok=True)

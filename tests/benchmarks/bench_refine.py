@@ -34,7 +34,7 @@ def main() -> None:
     logging.getLogger("lasermap_cli.semirigid").setLevel(logging.DEBUG)
 
     from lasermap_cli.report import peak_rss_mb
-    from lasermap_cli.semirigid import refine_trajectory
+    from lasermap_cli.semirigid import RefineParams, refine_trajectory
     from lasermap_cli.simulate import preset_config, simulate_survey
     from tests.semirigid.conftest import make_problem
 
@@ -44,7 +44,12 @@ def main() -> None:
     rss_before = peak_rss_mb()
     t0 = time.perf_counter()
     result = refine_trajectory(
-        problem.points_base, problem.times, problem.node, problem.node_times, problem.planar
+        problem.points_base,
+        problem.times,
+        problem.node,
+        problem.node_times,
+        problem.planar,
+        RefineParams(),
     )
     wall = time.perf_counter() - t0
     peak = peak_rss_mb()

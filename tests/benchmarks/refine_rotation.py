@@ -68,11 +68,11 @@ def main() -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="one run with these refine_trajectory overrides (repeat for more runs)",
+        help="one run with these RefineParams overrides (repeat for more runs)",
     )
     args = parser.parse_args()
 
-    from lasermap_cli.semirigid import refine_trajectory
+    from lasermap_cli.semirigid import RefineParams, refine_trajectory
     from lasermap_cli.simulate import preset_config, simulate_survey
     from tests.semirigid.conftest import make_problem
 
@@ -94,7 +94,7 @@ def main() -> None:
     ] or [{}]
     for overrides in runs:
         result = refine_trajectory(
-            p.points_base, p.times, p.node, p.node_times, p.planar, **overrides
+            p.points_base, p.times, p.node, p.node_times, p.planar, RefineParams(**overrides)
         )
         ate, rot = p.ate(result.poses)
         print(

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lasermap_cli.semirigid import RefineResult, refine_trajectory
+from lasermap_cli.semirigid import RefineParams, RefineResult, refine_trajectory
 
 from .conftest import Problem
 
@@ -23,7 +23,7 @@ from .conftest import Problem
 @pytest.fixture(scope="module")
 def refined(sample_problem: Problem) -> RefineResult:
     p = sample_problem
-    return refine_trajectory(p.points_base, p.times, p.node, p.node_times, p.planar)
+    return refine_trajectory(p.points_base, p.times, p.node, p.node_times, p.planar, RefineParams())
 
 
 @pytest.mark.slow
@@ -65,7 +65,7 @@ def test_refinement_stops_when_the_residuals_stop_falling(
     assert refined.converged and len(refined.iterations) < 10
     p = sample_problem
     coarse = refine_trajectory(
-        p.points_base, p.times, p.node, p.node_times, p.planar, rms_tolerance=0.6
+        p.points_base, p.times, p.node, p.node_times, p.planar, RefineParams(rms_tolerance=0.6)
     )
     rms = [it.rms_m for it in coarse.iterations]
     assert coarse.converged and len(rms) == 2
@@ -98,7 +98,12 @@ def test_sections_first_then_the_semirigid_solve(sample_problem: Problem) -> Non
     sections): both stages run and the cloud ends as close to the surfaces."""
     p = sample_problem
     result = refine_trajectory(
-        p.points_base, p.times, p.node, p.node_times, p.planar, section_iterations=2
+        p.points_base,
+        p.times,
+        p.node,
+        p.node_times,
+        p.planar,
+        RefineParams(section_iterations=2),
     )
     stages = [it.stage for it in result.iterations]
     assert stages[:2] == ["sections", "sections"] and stages[-1] == "semirigid"
@@ -122,7 +127,9 @@ def test_a_survey_without_revisits_does_not_get_worse(sample_problem: Problem) -
         p.planar[:n],
         p.scene,
     )
-    result = refine_trajectory(sub.points_base, sub.times, sub.node, sub.node_times, sub.planar)
+    result = refine_trajectory(
+        sub.points_base, sub.times, sub.node, sub.node_times, sub.planar, RefineParams()
+    )
     before, after = sub.surface_rms(sub.planar), sub.surface_rms(result.poses)
     print(
         f"no revisit: {result.iterations[-1].links} links, RMS {before * 1000:.1f} → {after * 1000:.1f} mm"

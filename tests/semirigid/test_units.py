@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
+from lasermap_cli.config.base import params_from
 from lasermap_cli.config.refine import RefineConfig
 from lasermap_cli.errors import StageError
-from lasermap_cli.semirigid import refine_trajectory
+from lasermap_cli.semirigid import RefineParams, refine_trajectory
 from lasermap_cli.semirigid.consistent import lum_links
 from lasermap_cli.semirigid.linear import Blend, NormalEquations, point_jacobians
 from lasermap_cli.semirigid.pairs import closest_pairs, estimate_normals, neighbourhoods
@@ -218,7 +220,12 @@ def test_interpolation_and_steps() -> None:
 def test_refine_rejects_bad_input() -> None:
     with pytest.raises(StageError, match="at least two scanner slices"):
         refine_trajectory(
-            np.zeros((3, 3)), np.zeros(3), np.zeros(3, np.int64), np.zeros(1), np.eye(4)[None]
+            np.zeros((3, 3)),
+            np.zeros(3),
+            np.zeros(3, np.int64),
+            np.zeros(1),
+            np.eye(4)[None],
+            RefineParams(),
         )
     with pytest.raises(StageError, match="not strictly increasing"):
         refine_trajectory(
@@ -227,6 +234,7 @@ def test_refine_rejects_bad_input() -> None:
             np.zeros(3, np.int64),
             np.zeros(2),
             np.repeat(np.eye(4)[None], 2, 0),
+            RefineParams(),
         )
     for bad in (0.0, "fast"):
         with pytest.raises(StageError, match="step frequency"):
@@ -236,7 +244,7 @@ def test_refine_rejects_bad_input() -> None:
                 np.array([0, 0, 1]),
                 np.array([0.0, 1.0]),
                 np.repeat(np.eye(4)[None], 2, 0),
-                gait_step_hz=bad,  # type: ignore[arg-type]
+                RefineParams(gait_step_hz=bad),  # type: ignore[arg-type]
             )
 
 
@@ -252,13 +260,14 @@ def test_yaml_defaults_match_the_model() -> None:
     assert data == RefineConfig().model_dump()
 
 
-def test_function_defaults_match_the_config() -> None:
-    import inspect
-
-    signature = inspect.signature(refine_trajectory)
-    for name, value in RefineConfig().model_dump().items():
-        if name in signature.parameters:
-            assert signature.parameters[name].default == value, name
+def test_parameter_defaults_match_the_config() -> None:
+    """`RefineParams` defaults equal the config's, and the stage's factory fills every field."""
+    config = RefineConfig()
+    for f in dataclasses.fields(RefineParams):
+        assert f.default == getattr(config, f.name), f.name
+    assert params_from(config, RefineParams) == RefineParams()
+    stage_only = set(RefineConfig.model_fields) - {f.name for f in dataclasses.fields(RefineParams)}
+    assert stage_only == {"min_range", "max_range", "figure_points"}
 
 
 def test_pcg_and_lu_agree_on_a_chain_with_links() -> None:
