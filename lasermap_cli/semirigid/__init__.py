@@ -2,7 +2,7 @@
 optimised until the cloud agrees with itself.
 
 `refine_trajectory` is the entry point (arrays and a `RefineParams` in, refined slice poses and
-per-iteration figures out; ``lasermap refine`` in `lasermap_cli.commands.refine` does the I/O);
+per-iteration figures out; the refine stage in `lasermap_cli.stages.refine` does the I/O);
 `semirigid.Refinement` owns the problem's state. The steps live in small modules: `pairs`
 (closest points far apart in time, normals), `consistent` (LUM over sections), `linear`
 (block-sparse system and factorisation), `terms` (chain, position prior, floor, gauge), `robust`

@@ -81,7 +81,7 @@ def _case(name: str, n: int, folder: str, queue: Any) -> None:
     import laspy  # imported before the baseline
     import open3d  # noqa: F401
 
-    import lasermap_cli.commands.export_map  # noqa: F401
+    import lasermap_cli.stages.export  # noqa: F401
 
     out = Path(folder)
     cloud = make_cloud(n) if name != "export_map_laz_to_ply" else None
