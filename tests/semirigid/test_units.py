@@ -267,7 +267,7 @@ def test_parameter_defaults_match_the_config() -> None:
         assert f.default == getattr(config, f.name), f.name
     assert params_from(config, RefineParams) == RefineParams()
     stage_only = set(RefineConfig.model_fields) - {f.name for f in dataclasses.fields(RefineParams)}
-    assert stage_only == {"min_range", "max_range", "figure_points"}
+    assert stage_only == {"figure_points"}  # the gates are the pipeline's gating section
 
 
 def test_pcg_and_lu_agree_on_a_chain_with_links() -> None:
