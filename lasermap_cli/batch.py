@@ -27,7 +27,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any, Literal
 
-from lasermap_cli.errors import ConfigError, InputError, LasermapError
+from lasermap_cli.errors import ConfigError, InputError, Interrupted, LasermapError
 from lasermap_cli.io.atomic import atomic_write_text
 
 __all__ = [
@@ -260,6 +260,8 @@ def run_one(work: WorkFunction, survey: Survey, out_dir: Path, force: bool) -> d
         summary = work(survey.log, out_dir, pipeline=survey.pipeline, rig=survey.rig, force=force)
         if not isinstance(summary, dict):
             summary = {"result": repr(summary)}
+    except Interrupted:
+        raise  # Ctrl-C stops the batch, not only this survey
     except LasermapError as err:
         status, error = "failed", _one_line(str(err))
         logging.getLogger(__name__).error("%s: %s", survey.name, error)

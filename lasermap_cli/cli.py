@@ -6,6 +6,7 @@ options, calls the stage and writes outputs; heavy imports happen inside the com
 
 from __future__ import annotations
 
+import errno
 import importlib
 import logging
 import os
@@ -61,6 +62,8 @@ def _root(
     )
     if verbose:
         os.environ["LASERMAP_DEBUG"] = "1"
+    else:  # laspy logs a reader's failure before raising it: lasermap's own line says it once
+        logging.getLogger("laspy").setLevel(logging.CRITICAL)
 
 
 def _register() -> None:
@@ -74,6 +77,10 @@ def _register() -> None:
 
 
 _register()
+
+
+INTERRUPTED = "interrupted; completed outputs are kept"
+_DISK_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG})
 
 
 def _fail(message: str, code: int) -> int:
@@ -93,20 +100,32 @@ def main(argv: list[str] | None = None) -> None:
     except LasermapError as err:
         sys.exit(_fail(str(err), err.exit_code))
     except KeyboardInterrupt:
-        sys.exit(_fail("interrupted; completed outputs are kept", 130))
+        sys.exit(_fail(INTERRUPTED, 130))
     except typer.Exit as exit_:
         sys.exit(exit_.exit_code)
     except typer.Abort:
         sys.exit(_fail("aborted", 130))
+    except OSError as err:
+        from lasermap_cli.io.atomic import output_error
+
+        # a full or read-only disk wherever it is met (EACCES/EIO could as well be a read's)
+        if err.errno in _DISK_ERRNOS and not os.environ.get("LASERMAP_DEBUG"):
+            failed = output_error(err.filename or "an output", err)
+            sys.exit(_fail(str(failed), failed.exit_code))
+        sys.exit(_internal(err))
     except Exception as err:  # the boundary: anything unexpected is still one line
         if _is_usage_error(err):
             sys.exit(_fail(err.format_message(), int(getattr(err, "exit_code", 2))))  # type: ignore[attr-defined]
-        if os.environ.get("LASERMAP_DEBUG"):
-            raise
-        sys.exit(
-            _fail(
-                f"internal error: {err.__class__.__name__}: {err} (rerun with --verbose for a traceback)",
-                70,
-            )
-        )
+        sys.exit(_internal(err))
+    if code == 130:  # typer turns a Ctrl-C outside a stage into a silent exit code
+        sys.exit(_fail(INTERRUPTED, 130))
     sys.exit(code if isinstance(code, int) else 0)
+
+
+def _internal(err: Exception) -> int:
+    if os.environ.get("LASERMAP_DEBUG"):
+        raise err
+    return _fail(
+        f"internal error: {err.__class__.__name__}: {err} (rerun with --verbose for a traceback)",
+        70,
+    )

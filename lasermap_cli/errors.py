@@ -10,6 +10,7 @@ __all__ = [
     "ConfigError",
     "ExportError",
     "InputError",
+    "Interrupted",
     "LasermapError",
     "LogError",
     "StageError",
@@ -50,3 +51,12 @@ class ExportError(LasermapError):
     """An output cannot be written (unwritable path, unknown format, empty data)."""
 
     exit_code = 6
+
+
+class Interrupted(LasermapError):
+    """The user interrupted a stage (Ctrl-C): what was completed is kept, and a rerun resumes.
+
+    A stage's KeyboardInterrupt becomes this error so that the message can say where it
+    stopped (the command-line framework would swallow a bare KeyboardInterrupt)."""
+
+    exit_code = 130

@@ -38,10 +38,10 @@ import yaml
 
 from lasermap_cli.config.base import StageConfig, load_yaml_with_lines, validate
 from lasermap_cli.config.gating import GatingConfig
-from lasermap_cli.errors import ConfigError, LasermapError, StageError
-from lasermap_cli.io.atomic import atomic_write_text
+from lasermap_cli.errors import ConfigError, Interrupted, LasermapError, StageError
+from lasermap_cli.io.atomic import atomic_write_text, check_output_dir
 from lasermap_cli.io.rig import read_rig
-from lasermap_cli.io.sensors import SensorOptions
+from lasermap_cli.io.sensors import SensorOptions, check_topics
 from lasermap_cli.progress import ProgressCallback, progress_bar
 from lasermap_cli.report import read_report, stage_clock, update_report
 from lasermap_cli.resources import pipelines_dir
@@ -370,6 +370,11 @@ def execute(
             if not prefix:
                 raise
             raise type(err)(f"{prefix}{err}") from err
+        except KeyboardInterrupt as err:
+            raise Interrupted(
+                f"interrupted during stage {name}; completed stages and outputs are kept, and "
+                "the same command resumes"
+            ) from err
     clock.stop()
     section = {**section, **clock.figures()}
     update_report(report_dir, name, section)
@@ -395,15 +400,19 @@ def run_pipeline(
     if not log.exists():
         raise StageError(f"log not found: {log}")
     sensors = sensors or SensorOptions()
+    names = _select_stages(pipeline, start, until)
+    # what can be checked before any work: the rig file, the topics named, the output folder
     if sensors.rig is not None:
-        read_rig(sensors.rig)  # a bad rig file stops the run before any stage starts
-    out_dir.mkdir(parents=True, exist_ok=True)
+        read_rig(sensors.rig)
+    if sensors.profiler_topic is not None or sensors.scanner_topic is not None:
+        check_topics(log, sensors)
+    check_output_dir(out_dir)
     atomic_write_text(
         out_dir / "config.yaml",
         yaml.safe_dump(pipeline.effective_config(), sort_keys=False, allow_unicode=True),
     )
     summary: dict[str, Any] = {}
-    for name in _select_stages(pipeline, start, until):
+    for name in names:
         spec = STAGES[name]
         ctx = StageContext(
             log=log,

@@ -9,7 +9,7 @@ import pytest
 
 from lasermap_cli import pipeline as pipeline_module
 from lasermap_cli.config.base import StageConfig
-from lasermap_cli.errors import ConfigError, StageError
+from lasermap_cli.errors import ConfigError, Interrupted, StageError
 from lasermap_cli.io.atomic import atomic_write_text
 from lasermap_cli.pipeline import (
     StageContext,
@@ -108,7 +108,7 @@ def test_interrupted_run_resumes_from_first_incomplete_stage(
     failing = load_pipeline(
         write_pipeline(tmp_path, "stages:\n  first: {}\n  second: {fail: true}\n")
     )
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(Interrupted, match="during stage second"):
         run_pipeline(log, out, failing)
     assert (out / "a.txt").is_file() and not (out / "b.txt").exists()
     fixed = load_pipeline(write_pipeline(tmp_path, "stages:\n  first: {}\n  second: {}\n"))

@@ -10,6 +10,7 @@ import laspy
 import numpy as np
 import pytest
 
+from lasermap_cli.errors import Interrupted
 from lasermap_cli.pipeline import load_pipeline, run_pipeline
 from lasermap_cli.progress import ProgressCallback
 
@@ -54,7 +55,7 @@ def test_interrupted_run_resumes_to_the_same_outputs(survey: Path, tmp_path: Pat
     pipeline = load_pipeline(pipeline_file)
 
     interrupted = tmp_path / "interrupted"
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(Interrupted, match="during stage unwind"):
         run_pipeline(survey, interrupted, pipeline, progress=interrupt_unwind_halfway)
     assert (interrupted / "trajectory_2d.tum").is_file()
     assert not (interrupted / "cloud_unwound.laz").exists()

@@ -116,8 +116,8 @@ def _collect(
                 "type": t.msgtype,
                 "count": t.count,
                 "rate_hz": t.rate_hz,
-                "first": t.first,
-                "last": t.last,
+                "first": t.first if t.count else None,
+                "last": t.last if t.count else None,
             }
             for name, t in topics.items()
         },
@@ -239,8 +239,8 @@ def _print_human(data: dict[str, Any]) -> None:
             t["type"],
             str(t["count"]),
             f"{t['rate_hz']:.2f}",
-            f"{t['first'] - start:.3f}",
-            f"{t['last'] - start:.3f}",
+            "-" if t["first"] is None else f"{t['first'] - start:.3f}",
+            "-" if t["last"] is None else f"{t['last'] - start:.3f}",
             ", ".join(t.get("frames") or []) or "-",
         )
     console.print(table)

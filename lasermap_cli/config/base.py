@@ -141,5 +141,8 @@ def load_config(
     if path is not None:
         data, lines = load_yaml_with_lines(path)
         source = str(path)
-    data.update({k: v for k, v in overrides.items() if v is not None})
-    return validate(model, data, source=source, lines=lines)
+    given = {k: v for k, v in overrides.items() if v is not None}
+    if not given:
+        return validate(model, data, source=source, lines=lines)
+    validate(model, data, source=source, lines=lines)  # the file's own mistakes name the file
+    return validate(model, {**data, **given}, source="command-line option", lines={})

@@ -1,20 +1,90 @@
 """Atomic output: write to a temporary file beside the target, rename on success.
 
 A failed or interrupted write never leaves a half file under the final name, and an
-existing file is only replaced once the new one is complete.
+existing file is only replaced once the new one is complete. A stage's outputs go through
+`staged_outputs`: written into a staging folder, moved into place together when the stage
+succeeds. `check_output_dir` / `check_output_file` find an unusable output before any work
+starts, and a full disk, a read-only file system or an I/O error becomes one `ExportError`
+that says so (`output_error`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
 from lasermap_cli.errors import ExportError
 
-__all__ = ["atomic_dir", "atomic_path", "atomic_write_bytes", "atomic_write_text"]
+__all__ = [
+    "WRITE_ERRNOS",
+    "atomic_dir",
+    "atomic_path",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "check_output_dir",
+    "check_output_file",
+    "output_error",
+    "staged_outputs",
+]
+
+#: errors of the file system being written, not of the data: reported as output errors
+WRITE_ERRNOS = frozenset(
+    {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO, errno.EFBIG, errno.EACCES, errno.EPERM}
+)
+
+
+def output_error(path: str | os.PathLike[str], err: OSError) -> ExportError:
+    """The one line for a write that failed: a full disk names itself and the space left."""
+    path = Path(path)
+    if err.errno in (errno.ENOSPC, errno.EDQUOT):
+        folder = next((p for p in (path, *path.parents) if p.exists()), Path("."))
+        try:
+            free = f" ({shutil.disk_usage(folder).free / 2**20:.0f} MiB free)"
+        except OSError:
+            free = ""
+        return ExportError(f"no space left on the device writing {path}{free}")
+    if err.errno == errno.EROFS:
+        return ExportError(f"cannot write {path}: the file system is read-only")
+    return ExportError(f"cannot write {path}: {err.strerror or err}")
+
+
+def check_output_dir(folder: str | os.PathLike[str]) -> Path:
+    """Make ``folder`` (and its parents) and prove a file can be created in it, before any work.
+
+    Fails with one `ExportError` when it names a file, lies under a folder that cannot be
+    written, or on a read-only or full file system."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise ExportError(f"output folder {folder} is a file")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=".lasermap-check.", dir=folder)
+        try:
+            os.write(fd, b"lasermap")  # a full disk fails here, not at mkstemp
+        finally:
+            os.close(fd)
+            os.unlink(name)
+    except FileExistsError as err:
+        raise ExportError(f"output folder {folder}: a parent is a file") from err
+    except NotADirectoryError as err:
+        raise ExportError(f"output folder {folder}: a parent is a file") from err
+    except OSError as err:
+        raise output_error(folder, err) from err
+    return folder
+
+
+def check_output_file(path: str | os.PathLike[str]) -> Path:
+    """`check_output_dir` for a file's folder, and that ``path`` is not a folder itself."""
+    path = Path(path)
+    if path.is_dir():
+        raise ExportError(f"output {path} is a folder; name a file")
+    check_output_dir(path.parent if str(path.parent) else Path("."))
+    return path
 
 
 def _file_mode() -> int:
@@ -50,6 +120,12 @@ def atomic_path(final: str | os.PathLike[str], *, suffix: str | None = None) -> 
     try:
         yield tmp
         os.replace(tmp, final)
+    except OSError as err:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        if err.errno in WRITE_ERRNOS:
+            raise output_error(final, err) from err
+        raise
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()
@@ -96,3 +172,27 @@ def atomic_dir(final: str | os.PathLike[str]) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+@contextlib.contextmanager
+def staged_outputs(folder: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a staging folder inside ``folder``; what is written there moves into ``folder``
+    when the block succeeds (the files keep their names, so a map's YAML still finds its
+    image), and nothing does when it fails. A stage's outputs appear together or not at all."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=".staging.", dir=folder))
+    except OSError as err:
+        raise output_error(folder, err) from err
+    try:
+        yield stage
+        for path in sorted(stage.iterdir()):
+            os.replace(path, folder / path.name)
+    except OSError as err:
+        if err.errno not in WRITE_ERRNOS:
+            raise
+        name = Path(err.filename).name if err.filename else ""
+        raise output_error(folder / name if name else folder, err) from err
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)

@@ -36,9 +36,12 @@ from lasermap_cli.errors import LogError
 from lasermap_cli.geometry.se3 import axis_rotation_matrices, from_rotation_translation
 from lasermap_cli.io.logs import (
     JOINT_STATE,
+    LASER_SCAN,
     ODOMETRY,
+    POINT_CLOUD2,
     Log,
     detect_topics,
+    open_log,
 )
 from lasermap_cli.io.records import JointStateSample
 from lasermap_cli.io.rig import Actuation, Rig, SensorMount, read_rig
@@ -283,6 +286,16 @@ class SensorSet:
 
 
 Need = Literal["required", "optional", "ignore"]
+
+
+def check_topics(log_path: Path, options: SensorOptions) -> None:
+    """That the topics ``options`` names are in the log with a sensor's message type (a
+    `LogError` otherwise), before a run starts its work."""
+    with open_log(log_path) as log:
+        if options.profiler_topic is not None:
+            log.topic(options.profiler_topic, LASER_SCAN)
+        if options.scanner_topic is not None:
+            log.topic(options.scanner_topic, (POINT_CLOUD2, LASER_SCAN))
 
 
 def resolve_sensors(

@@ -29,6 +29,7 @@ from lasermap_cli.config.calibrate import CalibrateConfig
 from lasermap_cli.config.gating import GatingConfig
 from lasermap_cli.errors import StageError
 from lasermap_cli.geometry.trajectory import Trajectory
+from lasermap_cli.io.atomic import check_output_file, staged_outputs
 from lasermap_cli.io.logs import open_log
 from lasermap_cli.io.rig import SensorMount, write_rig
 from lasermap_cli.io.sensors import JointMotion, ResolvedScanner, SensorOptions, resolve_sensors
@@ -71,6 +72,7 @@ def calibrate(
 ) -> Section:
     """Calibrate the log's 3D sensor along ``trajectory``; write the rig ``out`` (every sensor,
     the calibrated one replaced) and calibrate.png beside it; returns the report section."""
+    check_output_file(out)
     traj = read_tum(trajectory)
     params = params_from(config, CalibrationParams)
     margin = config.max_time_offset if "time_offset" in config.parameters else 0.0
@@ -120,10 +122,12 @@ def calibrate(
             laser_result = calibrate_mount(link, laser_params, progress=advance)
             calibrated = _with_laser_link(calibrated, laser_result.T_final)
     rig_out = resolved.rig().with_sensor(calibrated.role, calibrated.mount)
-    write_rig(out, rig_out, header=_header(log, result, laser_result))
     png = out.parent / "calibrate.png"
     final = mount_problem(pool, calibrated, traj, time_margin=margin)
-    _write_png(png, prior, final, [result, *([laser_result] if laser_result else [])], traj)
+    with staged_outputs(out.parent) as stage:  # the rig and its figure appear together
+        write_rig(stage / out.name, rig_out, header=_header(log, result, laser_result))
+        results = [result, *([laser_result] if laser_result else [])]
+        _write_png(stage / png.name, prior, final, results, traj)
     summary = result.summary()
     section: Section = {
         "topic": scanner.topic,

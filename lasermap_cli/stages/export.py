@@ -18,7 +18,7 @@ from lasermap_cli.config.base import params_from
 from lasermap_cli.config.export import ExportConfig
 from lasermap_cli.errors import ExportError, InputError
 from lasermap_cli.geometry.trajectory import Trajectory
-from lasermap_cli.io.atomic import atomic_path
+from lasermap_cli.io.atomic import atomic_path, staged_outputs
 from lasermap_cli.io.clouds import check_cloud, cloud_format, read_cloud_fields, write_cloud
 from lasermap_cli.io.grids import OccupancyGrid, write_map_server, write_png_preview
 from lasermap_cli.io.rig import read_rig
@@ -285,10 +285,12 @@ def _write_occupancy(
     if ray_map is not None:  # free space seen along rays, where the full map knows nothing
         data[(data == -1) & (ray_map.data == 0)] = 0
     grid = OccupancyGrid(data, nav.resolution, (nav.origin[0], nav.origin[1], 0.0))
-    yaml_path = write_map_server(stem.with_suffix(".yaml"), grid)
-    png = write_png_preview(
-        stem.with_suffix(".png"), grid, path_xy, title="navigation map (lasermap export-map)"
-    )
+    yaml_path, png = stem.with_suffix(".yaml"), stem.with_suffix(".png")
+    with staged_outputs(stem.parent) as stage:  # the map's image, YAML and preview together
+        write_map_server(stage / yaml_path.name, grid)
+        write_png_preview(
+            stage / png.name, grid, path_xy, title="navigation map (lasermap export-map)"
+        )
     return {
         "yaml": str(yaml_path),
         "pgm": str(stem.with_suffix(".pgm")),

@@ -19,6 +19,7 @@ from lasermap_cli.errors import StageError
 from lasermap_cli.geometry.gating import Gating, gate_mask
 from lasermap_cli.geometry.se3 import invert
 from lasermap_cli.geometry.trajectory import Trajectory
+from lasermap_cli.io.atomic import check_output_dir, staged_outputs
 from lasermap_cli.io.clouds import write_cloud
 from lasermap_cli.io.logs import open_log
 from lasermap_cli.io.records import PointSlice
@@ -106,6 +107,7 @@ def refine(
     """Read the log and ``trajectory``, refine, write the outputs into ``out``; returns the
     report section. ``cloud.laz`` holds every point ``cloud_unwound.laz`` does (the same gates,
     the same slice numbering), placed by the refined trajectory."""
+    check_output_dir(out)
     initial = read_tum(trajectory)
     gate = gating.gating()
     with open_log(log) as opened:
@@ -146,13 +148,13 @@ def refine(
             progress=advance,
         )
     refined = _padded(points.nodes, poses0, result.poses, initial, points.times)
-    out.mkdir(parents=True, exist_ok=True)
-    write_tum(out / "trajectory.tum", refined)
     cloud = Cloud.concatenate(
         list(unwind_slices(slices, refined, T_base_scanner, gating=gate, time_offset=offset))
     )
     del slices
-    write_cloud(out / "cloud.laz", cloud)
+    with staged_outputs(out) as stage:  # the trajectory and its cloud appear together
+        write_tum(stage / "trajectory.tum", refined)
+        write_cloud(stage / "cloud.laz", cloud)
     try:
         _figures(out, points, poses0, result.poses, config.figure_points)
     except Exception as err:  # a preview must never fail the stage

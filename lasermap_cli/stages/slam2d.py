@@ -11,12 +11,16 @@ from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from lasermap_cli.config.base import params_from
 from lasermap_cli.config.slam2d import Slam2dConfig
 from lasermap_cli.errors import StageError
+from lasermap_cli.geometry.trajectory import Trajectory
+from lasermap_cli.io.atomic import check_output_dir, staged_outputs
 from lasermap_cli.io.grids import OccupancyGrid, write_map_server, write_png_preview
 from lasermap_cli.io.logs import open_log
+from lasermap_cli.io.ordering import StampOrder, in_stamp_order
 from lasermap_cli.io.records import LaserScan
 from lasermap_cli.io.sensors import SensorOptions, resolve_odometry, resolve_sensors
 from lasermap_cli.io.trajectories import write_tum
@@ -51,6 +55,8 @@ def slam2d(
 ) -> Section:
     """Read the profiler's scans, track them, write the trajectory and the map into ``out``;
     returns the report section."""
+    check_output_dir(out)
+    order = StampOrder()
     with open_log(log) as opened:
         resolved = resolve_sensors(opened, sensors, scanner=False)
         profiler = resolved.require_profiler()
@@ -59,11 +65,15 @@ def slam2d(
         T_base_profiler = profiler.mount.T_base_sensor
         offset = profiler.mount.time_offset
         scans: list[LaserScan] = []
+        with_returns = 0
 
         def collect() -> Iterator[LaserScan]:
-            for scan in opened.scans(profiler.topic):
+            nonlocal with_returns
+            stream = in_stamp_order(opened.scans(profiler.topic), _stamp, order)
+            for scan in stream:
                 if offset:
                     scan = dataclasses.replace(scan, stamp=scan.stamp + offset)
+                with_returns += bool(np.any(scan.valid))
                 scans.append(scan)
                 yield scan
 
@@ -90,9 +100,32 @@ def slam2d(
                 progress=advance,
             )
         slam_wall = time.perf_counter() - slam_start
+    if with_returns == 0:
+        raise StageError(
+            f"slam2d: none of the {order.messages} scans of {profiler.topic} has a valid return "
+            "(every range NaN, inf, or outside [range_min, range_max]): nothing to map"
+        )
+    if (said := order.describe("scans")) is not None:
+        logger.warning("slam2d: %s: %s", profiler.topic, said)
     _check(result, odometry, odometry_source, profiler.topic)
     trajectory = base_trajectory(result.times, result.poses, T_base_profiler)
-    out.mkdir(parents=True, exist_ok=True)
+    with staged_outputs(out) as stage:
+        _write_outputs(stage, scans, trajectory, T_base_profiler, config)
+    section = _section(result, config, profiler.topic, odometry_source, slam_wall)
+    return {**section, "stamps": order.as_dict(), "scans_with_returns": with_returns}
+
+
+def _stamp(scan: LaserScan) -> float:
+    return scan.stamp
+
+
+def _write_outputs(
+    out: Path,
+    scans: list[LaserScan],
+    trajectory: Trajectory,
+    T_base_profiler: NDArray[np.float64],
+    config: Slam2dConfig,
+) -> None:
     write_tum(out / "trajectory_2d.tum", trajectory)
     # the same hit/miss ray casting as export-map's profiler maps (Amanatides–Woo)
     states, counts = profiler_occupancy(
@@ -108,7 +141,6 @@ def slam2d(
     write_png_preview(
         out / "map_2d.png", grid, trajectory.translations[:, :2], title="slam2d: map and path"
     )
-    return _section(result, config, profiler.topic, odometry_source, slam_wall)
 
 
 def _check(

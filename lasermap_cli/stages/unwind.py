@@ -14,6 +14,7 @@ import numpy as np
 from lasermap_cli.config.gating import GatingConfig
 from lasermap_cli.config.unwind import UnwindConfig
 from lasermap_cli.errors import StageError
+from lasermap_cli.io.atomic import check_output_file
 from lasermap_cli.io.clouds import CloudWriter, cloud_format
 from lasermap_cli.io.logs import open_log
 from lasermap_cli.io.scanner_stream import scanner_batches
@@ -56,7 +57,8 @@ def unwind(
 ) -> Section:
     """Unwind the log's 3D sensor along ``trajectory`` into the cloud file ``out``; returns the
     report section (its place is beside ``out``)."""
-    cloud_format(out)  # fail on an unknown extension before reading anything
+    cloud_format(out)  # fail on an unknown extension or an unusable path before reading
+    check_output_file(out)
     traj = read_tum(trajectory)
     stats = UnwindStats()
     started = time.perf_counter()

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import re
+import shutil
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +21,7 @@ from numpy.typing import NDArray
 
 from lasermap_cli.cloud import Cloud
 from lasermap_cli.errors import ExportError
+from lasermap_cli.io.atomic import output_error
 
 __all__ = [
     "CLOUD_FIELDS",
@@ -198,9 +200,28 @@ def write_errors(path: Path) -> Iterator[None]:
     except ExportError:
         raise
     except OSError as err:
-        raise ExportError(f"cannot write {path}: {err.strerror or err}") from err
+        raise output_error(path, err) from err
     except Exception as err:  # library errors (laspy, lazrs, libE57) become one line
+        # the compressors report a full disk as their own error ("Failed to call seek")
+        free = _free_bytes(path)
+        if free is not None and free < NEARLY_FULL:
+            raise ExportError(
+                f"no space left on the device writing {path} ({free / 2**20:.0f} MiB free; "
+                f"the writer said: {one_line(err)})"
+            ) from err
         raise ExportError(f"cannot write {path}: {one_line(err)}") from err
+
+
+#: free space below which a library's write error is taken for a full disk
+NEARLY_FULL = 64 * 2**20
+
+
+def _free_bytes(path: Path) -> int | None:
+    folder = next((p for p in (path, *path.parents) if p.exists()), None)
+    try:
+        return None if folder is None else shutil.disk_usage(folder).free
+    except OSError:
+        return None
 
 
 def chunks(n: int, size: int) -> Iterator[slice]:

@@ -103,7 +103,8 @@ class CloudWriter:
         if self.points == 0:
             raise ExportError("the cloud is empty: nothing to export")
         assert self._chunks is not None
-        self._chunks.finish()
+        with write_errors(self.path):
+            self._chunks.finish()
 
     def _release(self) -> None:
         """Close what the format still holds open; the writer is done with after this."""
