@@ -129,3 +129,10 @@ class Slam2dConfig(StageConfig):
     map_occupied_ratio: float = Field(
         0.4, gt=0, lt=1, description="hits/(hits+misses) above → occupied (maps.occupancy)"
     )
+    map_no_return_free: float | None = Field(
+        None,
+        gt=0,
+        description="a beam that returned nothing carves free space up to this range, m "
+        "(capped at its range_max); null: it carves nothing (glass and black surfaces return "
+        "nothing, so a no-return is not open space unless the sensor is known to say so)",
+    )

@@ -6,8 +6,11 @@ states: unknown (no observation), occupied (``p > occupied_threshold``), free (o
 with the noise fringe of surfaces left unknown (`occupancy_states`, ``sharpen``).
 
 Ranges follow REP 117: a finite range inside [range_min, range_max) is a return; ``+inf`` (and
-a finite range at or beyond ``range_max``) means nothing within range, so the beam is free up to
-``range_max`` when ``no_return_free`` is set; NaN and ``-inf`` are ignored.
+a finite range at or beyond ``range_max``) means nothing within range. Such a no-return carves
+nothing by default: glass, black and specular surfaces return nothing too, and a beam carved to
+its maximum range would free the cells behind them. ``no_return_free`` (a range, m) carves it up
+to that range for a sensor whose no-returns are known to mean open space. NaN and ``-inf`` are
+ignored.
 """
 
 from __future__ import annotations
@@ -62,7 +65,7 @@ def profiler_rays(
     trajectory: Trajectory,
     T_base_profiler: F64,
     *,
-    no_return_free: bool = True,
+    no_return_free: float | None = None,
     max_range: float | None = None,
     time_offset: float = 0.0,
 ) -> tuple[F64, F64, NDArray[np.bool_]]:
@@ -90,11 +93,12 @@ def profiler_rays(
         with np.errstate(invalid="ignore"):
             ret = np.isfinite(ranges) & (ranges >= rmin) & (ranges < rmax)
             none = (ranges == np.inf) | (np.isfinite(ranges) & (ranges >= rmax))
-        use = ret | (none & no_return_free)
+        use = ret | (none & (no_return_free is not None))
         use &= (times >= trajectory.start) & (times <= trajectory.end)
         if not use.any():
             return
-        length = np.where(ret, ranges, rmax)[use]
+        carve = rmax if no_return_free is None else np.minimum(rmax, no_return_free)
+        length = np.where(ret, ranges, carve)[use]
         hit = ret[use]
         if max_range is not None:
             hit &= length <= max_range
@@ -253,7 +257,7 @@ def profiler_occupancy(
     occupied_threshold: float = 0.4,
     min_observations: int = 1,
     sharpen: bool = True,
-    no_return_free: bool = True,
+    no_return_free: float | None = None,
     max_range: float | None = None,
     bounds: tuple[float, float, float, float] | None = None,
     progress: Callable[[int], None] | None = None,

@@ -134,6 +134,7 @@ def _write_outputs(
         T_base_profiler,
         resolution=config.map_resolution,
         occupied_threshold=config.map_occupied_ratio,
+        no_return_free=config.map_no_return_free,
         max_range=config.model_range,
     )
     grid = OccupancyGrid(states, counts.resolution, (*counts.origin, 0.0))

@@ -51,7 +51,11 @@ def still(t0: float = 9.0, t1: float = 12.0) -> Trajectory:
 
 
 def state(states: np.ndarray, origin: tuple[float, float], x: float, y: float) -> int:
-    return int(states[int((y - origin[1]) / 0.05), int((x - origin[0]) / 0.05)])
+    """The cell's state; outside the grid (nothing observed there) unknown."""
+    row, col = int((y - origin[1]) / 0.05), int((x - origin[0]) / 0.05)
+    if not (0 <= row < states.shape[0] and 0 <= col < states.shape[1]):
+        return -1
+    return int(states[row, col])
 
 
 def test_room_walls_free_inside_unknown_outside() -> None:
@@ -65,11 +69,24 @@ def test_room_walls_free_inside_unknown_outside() -> None:
     assert 4 * 120 * 0.9 < walls.sum() < 4 * 120 * 1.3  # about one cell thick
 
 
-def test_no_return_is_free_up_to_range_max() -> None:
+def test_a_no_return_carves_nothing_by_default() -> None:
+    """A dark or glass panel in the +x wall returns nothing: the wall behind it and the space
+    beyond must not become free (a planner would route through)."""
     states, counts = profiler_occupancy(scans(gap=True), still(), np.eye(4), resolution=0.05)
-    assert state(states, counts.origin, 6.0, 0.0) == 0  # seen free through the doorway
-    _, _, hit = profiler_rays(scans(gap=True), still(), np.eye(4), no_return_free=False)
-    assert hit.all()
+    o = counts.origin
+    assert state(states, o, 6.0, 0.0) == -1  # beyond the panel: never seen
+    assert state(states, o, HALF + 0.5, 0.0) == -1
+    _, _, hit = profiler_rays(scans(gap=True), still(), np.eye(4))
+    assert hit.all()  # only returns make rays
+
+
+def test_a_no_return_is_free_up_to_the_given_range_when_asked() -> None:
+    states, counts = profiler_occupancy(
+        scans(gap=True), still(), np.eye(4), resolution=0.05, no_return_free=6.0
+    )
+    o = counts.origin
+    assert state(states, o, 5.5, 0.0) == 0  # seen free through the doorway
+    assert state(states, o, 8.0, 0.0) == -1  # not beyond the carving range (range_max 10)
 
 
 def test_beams_outside_the_trajectory_are_dropped() -> None:
