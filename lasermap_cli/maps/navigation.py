@@ -6,7 +6,9 @@ A cell (``resolution`` m) is
   ``(floor + step_height, floor + robot_height]`` above the cell's floor — something the robot
   can neither drive over (higher than a step) nor pass under (lower than its height);
 - *free* when it holds floor points (within ``floor_tolerance`` of its floor) and no obstacle,
-  or (with sensor origins given) when rays to band/floor points cross it in the plane;
+  or (with sensor origins given) when a ray to a band or floor point crosses it *within the
+  band*: from where the ray comes down below ``floor + robot_height`` to its end (a ray that
+  passes over a low wall does not free the wall or what lies before it);
 - *unknown* otherwise.
 
 The floor of a cell is the lowest point of the cells in a sliding window (``floor_window``
@@ -146,7 +148,8 @@ def navigation_map(
     if origins is not None:
         origins = np.asarray(origins, np.float64).reshape(-1, 3)
         use = np.flatnonzero(band | on_floor)
-        g0 = (origins[use, :2] - origin) / resolution
+        start = _band_entry(origins[use], xyz[use], point_floor[use] + robot_height)
+        g0 = (start - origin) / resolution
         g1 = (xyz[use, :2] - origin) / resolution
         _free_along_rays(g0, g1, data.reshape(h, w))
     data[obstacle >= max(int(min_points), 1)] = OCCUPIED
@@ -159,6 +162,17 @@ def navigation_map(
         cell_floor=cell_floor,
         obstacle_points=obstacle.reshape(h, w),
     )
+
+
+def _band_entry(origins: F64, ends: F64, top: F64) -> F64:
+    """Where each ray (sensor → a band or floor point) comes down into the robot's height band
+    (below ``top``), in the plane: only that part of it shows the band free. A ray that passes
+    over a wall lower than the sensor enters the band behind the wall, so the wall's cells and
+    those before it are not freed by it."""
+    z0, z1 = origins[:, 2], ends[:, 2]
+    drop = np.maximum(z0 - z1, 1e-12)
+    t = np.clip(np.where(z0 > top, (z0 - top) / drop, 0.0), 0.0, 1.0)
+    return origins[:, :2] + t[:, None] * (ends[:, :2] - origins[:, :2])
 
 
 @njit(cache=True, nogil=True)

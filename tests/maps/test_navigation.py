@@ -79,3 +79,22 @@ def test_rays_add_free_space() -> None:
     )
     assert state_at(without, 2.5, 0.0) == -1
     assert state_at(with_rays, 2.5, 0.0) == 0 and state_at(with_rays, 5.0, 0.0) == 100
+
+
+def test_a_ray_over_a_low_wall_frees_nothing_before_it() -> None:
+    """A sensor at 2 m sees the floor behind a 1.5 m partition over its top: the rays pass
+    above the robot's height band until behind the partition, so the band in front of it (where
+    a table could stand unseen) stays unknown; behind it, where the rays come down, is free."""
+    rng = np.random.default_rng(3)
+    n = 20_000
+    floor_behind = np.column_stack([rng.uniform(8.0, 12.0, n), rng.uniform(-1, 1, n), np.zeros(n)])
+    wall = np.column_stack([np.full(n, 4.0), rng.uniform(-1, 1, n), rng.uniform(1.2, 1.5, n)])
+    xyz = np.concatenate([floor_behind, wall])
+    origins = np.tile([0.0, 0.0, 2.0], (len(xyz), 1))
+    params = NavigationParams(floor_height=0.0, robot_height=1.0)
+    nav = navigation_map(xyz, params, origins=origins, bounds=(-1, -2, 13, 2))
+    for x in (1.0, 2.5, 3.5):  # in front of the partition: the rays were above the band
+        assert state_at(nav, x, 0.0) == -1, x
+    # the rays to the floor at x ≥ 8 come below 1 m beyond x = 4 (2 m → 0 over 8 m or more)
+    assert state_at(nav, 7.0, 0.0) == 0
+    assert state_at(nav, 10.0, 0.0) == 0
