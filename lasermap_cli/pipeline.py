@@ -39,7 +39,7 @@ import yaml
 from lasermap_cli.config.base import StageConfig, load_yaml_with_lines, validate
 from lasermap_cli.config.gating import GatingConfig
 from lasermap_cli.errors import ConfigError, Interrupted, LasermapError, StageError
-from lasermap_cli.io.atomic import atomic_write_text, check_output_dir
+from lasermap_cli.io.atomic import atomic_write_text, check_output_dir, remove_stale_temporaries
 from lasermap_cli.io.rig import read_rig
 from lasermap_cli.io.sensors import SensorOptions, check_topics
 from lasermap_cli.progress import ProgressCallback, progress_bar
@@ -407,6 +407,8 @@ def run_pipeline(
     if sensors.profiler_topic is not None or sensors.scanner_topic is not None:
         check_topics(log, sensors)
     check_output_dir(out_dir)
+    if stale := remove_stale_temporaries(out_dir):
+        logger.info("removed %d temporary file(s) an earlier, killed run left", len(stale))
     atomic_write_text(
         out_dir / "config.yaml",
         yaml.safe_dump(pipeline.effective_config(), sort_keys=False, allow_unicode=True),

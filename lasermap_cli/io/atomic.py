@@ -29,6 +29,7 @@ __all__ = [
     "check_output_dir",
     "check_output_file",
     "output_error",
+    "remove_stale_temporaries",
     "staged_outputs",
 ]
 
@@ -196,3 +197,23 @@ def staged_outputs(folder: str | os.PathLike[str]) -> Iterator[Path]:
         raise output_error(folder / name if name else folder, err) from err
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+
+
+def remove_stale_temporaries(folder: str | os.PathLike[str]) -> list[str]:
+    """Remove what a killed run left in ``folder`` (staging folders, temporary files of this
+    module's naming); returns their names. Call it only where no other run writes."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    removed = []
+    for path in folder.iterdir():
+        name = path.name
+        if path.is_dir() and name.startswith(".staging."):
+            shutil.rmtree(path, ignore_errors=True)
+        elif path.is_file() and name.startswith(".") and ".tmp." in name:
+            with contextlib.suppress(OSError):
+                path.unlink()
+        else:
+            continue
+        removed.append(name)
+    return removed
