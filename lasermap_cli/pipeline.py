@@ -39,7 +39,12 @@ import yaml
 from lasermap_cli.config.base import StageConfig, load_yaml_with_lines, validate
 from lasermap_cli.config.gating import GatingConfig
 from lasermap_cli.errors import ConfigError, Interrupted, LasermapError, StageError
-from lasermap_cli.io.atomic import atomic_write_text, check_output_dir, remove_stale_temporaries
+from lasermap_cli.io.atomic import (
+    atomic_write_text,
+    check_free_space,
+    check_output_dir,
+    remove_stale_temporaries,
+)
 from lasermap_cli.io.rig import read_rig
 from lasermap_cli.io.sensors import SensorOptions, check_topics
 from lasermap_cli.progress import ProgressCallback, progress_bar
@@ -65,6 +70,9 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 DEFAULT_PIPELINE = "backpack"
+#: a full run's outputs against its log's size (the sample's lz4 bag: 0.64); a run refuses to
+#: start with less free space than this share of the log
+OUTPUT_SHARE = 0.7
 #: the pipeline-level section of the 3D sensor's gates (beside the stages' sections)
 GATING = "gating"
 
@@ -301,6 +309,11 @@ def _file_digest(path: Path) -> str:
     return digest.hexdigest()
 
 
+def _log_bytes(log: Path) -> int:
+    files = [p for p in log.rglob("*") if p.is_file()] if log.is_dir() else [log]
+    return sum(p.stat().st_size for p in files)
+
+
 def _log_identity(log: Path) -> dict[str, Any]:
     """Cheap identity of a (possibly huge) log: every file's name, size and modification time."""
     files = sorted(p for p in log.rglob("*") if p.is_file()) if log.is_dir() else [log]
@@ -407,6 +420,9 @@ def run_pipeline(
     if sensors.profiler_topic is not None or sensors.scanner_topic is not None:
         check_topics(log, sensors)
     check_output_dir(out_dir)
+    check_free_space(
+        out_dir, int(OUTPUT_SHARE * _log_bytes(log)), "a run of this log (about 0.7× its size)"
+    )
     if stale := remove_stale_temporaries(out_dir):
         logger.info("removed %d temporary file(s) an earlier, killed run left", len(stale))
     atomic_write_text(

@@ -206,3 +206,18 @@ def test_ctrl_c_says_where_it_stopped_and_that_a_rerun_resumes(
     assert code == 130
     assert "interrupted during stage slam2d" in _errors(err)[0] and "resumes" in err
     assert len(_errors(err)) == 1
+
+
+def test_too_little_free_space_fails_before_any_stage(
+    tmp_path: Path, capsys: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import shutil as shutil_module
+    from collections import namedtuple
+
+    log = _scan_log(tmp_path / "log")
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil_module, "disk_usage", lambda path: usage(10**9, 10**9, 1000))
+    out = tmp_path / "out"
+    code, err = _main(["run", str(log), "-o", str(out)], capsys)
+    assert code == 6 and "MiB free on its device" in _errors(err)[0], err
+    assert not (out / "config.yaml").exists()

@@ -26,6 +26,7 @@ __all__ = [
     "atomic_path",
     "atomic_write_bytes",
     "atomic_write_text",
+    "check_free_space",
     "check_output_dir",
     "check_output_file",
     "output_error",
@@ -77,6 +78,19 @@ def check_output_dir(folder: str | os.PathLike[str]) -> Path:
     except OSError as err:
         raise output_error(folder, err) from err
     return folder
+
+
+def check_free_space(folder: str | os.PathLike[str], need: int, what: str) -> None:
+    """Refuse to start when ``folder``'s file system has less than ``need`` bytes free."""
+    try:
+        free = shutil.disk_usage(folder).free
+    except OSError:
+        return  # unknown: the writes will say so if it runs out
+    if free < need:
+        raise ExportError(
+            f"{folder}: {free / 2**20:.0f} MiB free on its device, and {what} needs about "
+            f"{need / 2**20:.0f} MiB; free some space or write elsewhere (-o)"
+        )
 
 
 def check_output_file(path: str | os.PathLike[str]) -> Path:
