@@ -33,6 +33,25 @@ ransac_max_rotation_deg: 15.0 # admissible rotation correction, deg
 ransac_pair_tolerance: 0.05   # scene pair distance must agree with the model pair's within, m
 inlier_distance: 0.1     # a scene point with a model point this near is an inlier, m
 
+# --- correlative scan-to-map search (Olson 2009; Hess et al. 2016): branch and bound over the
+# target submap's likelihood grid (1 on a surface, 0 at the truncation radius and where nothing
+# was seen, -1 where the last scans saw empty space), for every translation and rotation of a
+# window around the prediction; its pose is ICP's start (the prediction stays ICP's prior, its σ
+# widened to half the window). It needs no good prediction: a slow sensor rate, a sharp turn or
+# a lost track are found again. The first window is 1.5 × the 90th percentile of the last 50
+# matched steps (doubled per failed scan since the last match); while the scan does not match,
+# the window doubles: the smallest motion that explains the scan wins
+correlative: fallback     # always | fallback (only when ICP from the prediction fails) | off
+search_min_xy: 0.1        # the first window is at least ± this, m
+search_min_yaw_deg: 3.0   # … and ± this, deg
+search_speed: 2.0         # the widest window reaches as far as this speed goes since the last
+search_turn_rate_deg: 120.0 # matched scan (m/s) and turns as far as this rate (deg/s), doubled
+                          # per failed scan since (a jump a walker or robot cannot make between
+                          # two scans is not a match) …
+search_max_xy: 2.0        # … and at most ± this, m
+search_max_yaw_deg: 45.0  # … and ± this, deg
+search_points: 200        # scan points scored (evenly subsampled)
+
 # --- ICP refinement (point-to-line, normals from the model scan)
 icp_iterations: 20       # maximum iterations
 icp_max_distance: 0.3    # first correspondence gate, m (halves each iteration)
@@ -83,6 +102,10 @@ loop_sigma_xy: 0.03      # σ of a loop edge, m (its information keeps the regis
                          # a corridor's axis stays weak)
 loop_sigma_yaw_deg: 0.3  # its yaw σ, deg (a cap on the yaw information)
 seed: 0                  # seed of the RANSAC draws
+
+# --- failure: the run's verdict (Slam2dResult.verdict; the command fails with it)
+max_unmatched_share: 0.05 # more than this share of the scans stayed unmatched: the run failed
+lost_min_scans: 5         # the log ends in an unmatched stretch this long (scans): track lost
 
 # --- report: weakly observed stretches (the corridor case; no effect on the tracking)
 weak_returns: 10.0       # a scan whose least observed direction is constrained by fewer than

@@ -54,6 +54,24 @@ class Slam2dConfig(StageConfig):
     inlier_distance: float = Field(
         0.1, gt=0, description="a scene point with a model point this near is an inlier, m"
     )
+    # correlative scan-to-map search (branch and bound over the target submap's likelihood)
+    correlative: Literal["always", "fallback", "off"] = Field(
+        "fallback",
+        description="search before every ICP; only when ICP from the prediction fails; never",
+    )
+    search_speed: float = Field(
+        2.0,
+        gt=0,
+        description="the widest window: as far as this speed goes since the last match, m/s",
+    )
+    search_turn_rate_deg: float = Field(
+        120.0, gt=0, description="… and as far as this turn rate turns, deg/s"
+    )
+    search_min_xy: float = Field(0.1, gt=0, description="least first half-window, m")
+    search_min_yaw_deg: float = Field(3.0, gt=0, description="least first half-window, deg")
+    search_max_xy: float = Field(2.0, gt=0, description="widest half-window, m")
+    search_max_yaw_deg: float = Field(45.0, gt=0, le=180, description="widest half-window, deg")
+    search_points: int = Field(200, ge=10, description="scan points the search scores")
     # ICP refinement (point-to-line)
     icp_iterations: int = Field(20, ge=1, description="maximum ICP iterations")
     icp_max_distance: float = Field(0.3, gt=0, description="first correspondence gate, m")
@@ -116,6 +134,13 @@ class Slam2dConfig(StageConfig):
     loop_sigma_xy: float = Field(0.03, gt=0, description="σ of a loop edge, m")
     loop_sigma_yaw_deg: float = Field(0.3, gt=0, description="its yaw σ, deg")
     seed: int = Field(0, description="seed of the RANSAC draws")
+    # failure: the verdict of the run (`Slam2dResult.verdict`)
+    max_unmatched_share: float = Field(
+        0.05, ge=0, le=1, description="more scans than this share unmatched: the run failed"
+    )
+    lost_min_scans: int = Field(
+        5, ge=1, description="an unmatched stretch this long at the log's end: track lost"
+    )
     # report: weakly observed stretches
     weak_returns: float = Field(
         10.0, ge=0, description="fewer returns constrain the weakest direction: weakly observed"

@@ -16,6 +16,7 @@ with numba (``@njit(cache=True)``: the first run compiles them, about 6 s, into
 from __future__ import annotations
 
 from lasermap_cli.slam2d.odometry import ProfilerOdometry, profiler_odometry
+from lasermap_cli.slam2d.result import Slam2dTrackingError, UnmatchedStretch, check_tracking
 from lasermap_cli.slam2d.slam import LoopClosure, ScanStatus, Slam2dParams, Slam2dResult, run_slam2d
 from lasermap_cli.slam2d.trajectory import base_trajectory, planar_poses, profiler_start_pose
 from lasermap_cli.slam2d.tsd_grid import TsdGrid
@@ -26,8 +27,11 @@ __all__ = [
     "ScanStatus",
     "Slam2dParams",
     "Slam2dResult",
+    "Slam2dTrackingError",
     "TsdGrid",
+    "UnmatchedStretch",
     "base_trajectory",
+    "check_tracking",
     "planar_poses",
     "profiler_odometry",
     "profiler_start_pose",

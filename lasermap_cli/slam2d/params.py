@@ -30,6 +30,14 @@ class Slam2dParams:
     ransac_max_rotation_deg: float = 15.0
     ransac_pair_tolerance: float = 0.05
     inlier_distance: float = 0.1
+    correlative: str = "fallback"  # always | fallback | off
+    search_speed: float = 2.0
+    search_turn_rate_deg: float = 120.0
+    search_min_xy: float = 0.1
+    search_min_yaw_deg: float = 3.0
+    search_max_xy: float = 2.0
+    search_max_yaw_deg: float = 45.0
+    search_points: int = 200
     icp_iterations: int = 20
     icp_max_distance: float = 0.3
     icp_min_distance: float = 0.05
@@ -58,3 +66,5 @@ class Slam2dParams:
     loop_sigma_xy: float = 0.03
     loop_sigma_yaw_deg: float = 0.3
     seed: int = 0
+    max_unmatched_share: float = 0.05
+    lost_min_scans: int = 5
