@@ -51,6 +51,9 @@ search_turn_rate_deg: 120.0 # matched scan (m/s) and turns as far as this rate (
 search_max_xy: 2.0        # … and at most ± this, m
 search_max_yaw_deg: 45.0  # … and ± this, deg
 search_points: 200        # scan points scored (evenly subsampled)
+restart_after_s: 2.0      # after this long without a match the track is lost: map anew from the
+                          # held pose in a fresh submap, tied to the old ones by an edge that
+                          # knows nothing (a loop closure places it); its scans stay unmatched
 
 # --- ICP refinement (point-to-line, normals from the model scan)
 icp_iterations: 20       # maximum iterations

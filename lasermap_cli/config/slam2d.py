@@ -134,6 +134,12 @@ class Slam2dConfig(StageConfig):
     loop_sigma_xy: float = Field(0.03, gt=0, description="σ of a loop edge, m")
     loop_sigma_yaw_deg: float = Field(0.3, gt=0, description="its yaw σ, deg")
     seed: int = Field(0, description="seed of the RANSAC draws")
+    restart_after_s: float = Field(
+        2.0,
+        gt=0,
+        description="after this long without a match, map anew in a fresh submap (loop "
+        "closure places it), s",
+    )
     # failure: the verdict of the run (`Slam2dResult.verdict`)
     max_unmatched_share: float = Field(
         0.05, ge=0, le=1, description="more scans than this share unmatched: the run failed"

@@ -68,3 +68,4 @@ class Slam2dParams:
     seed: int = 0
     max_unmatched_share: float = 0.05
     lost_min_scans: int = 5
+    restart_after_s: float = 2.0

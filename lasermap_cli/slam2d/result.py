@@ -102,6 +102,7 @@ class Slam2dResult:
     stationary_scans: int = 0
     odometry_scans: int = 0  # scans predicted with the odometry prior
     correlative_searches: int = 0  # scans matched after a correlative scan-to-map search
+    restarts: int = 0  # fresh submaps begun after the track was lost (`Tracker.track`)
     # the run failed when more than this share of scans stayed unmatched (`verdict`)
     max_unmatched_share: float = 0.05
     # an unmatched stretch at the end of the log this long (scans) is a lost track

@@ -37,6 +37,11 @@ def rotate(p: F64, yaw: float) -> F64:
     return np.column_stack([c * p[:, 0] - s * p[:, 1], s * p[:, 0] + c * p[:, 1]])
 
 
+# the edge into a submap begun after a lost track: σ 100 m, 100 rad (it only keeps the graph
+# connected; a loop closure places the submap)
+_LOST_INFORMATION = np.diag([1e-4, 1e-4, 1e-4])
+
+
 def _information(sigma_xy: float, sigma_yaw_deg: float) -> F64:
     return np.diag([1 / sigma_xy**2, 1 / sigma_xy**2, 1 / math.radians(sigma_yaw_deg) ** 2])
 
@@ -55,6 +60,7 @@ class Submap:
     track: F64 = field(default_factory=lambda: np.zeros((0, 2)))  # same, in the submap frame
     cloud: PointMap | None = None
     centre: F64 = field(default_factory=lambda: np.zeros(2))
+    restart: bool = False  # begun after the track was lost: its edge to the last knows nothing
 
 
 class SubmapGraph:
@@ -86,12 +92,19 @@ class SubmapGraph:
         ranges: F64,
         valid: NDArray[np.bool_],
         travelled: float,
+        *,
+        restart: bool = False,
     ) -> None:
         """Insert scan ``k`` (sensor ``pose`` in the odom frame, de-skewed ``ranges``) into the
         active submaps: a new submap starts every ``submap_scans`` scans, and the oldest of
-        three is finished (``travelled``, m, widens its loop search)."""
+        three is finished (``travelled``, m, widens its loop search). With ``restart`` (the
+        track was lost) every active submap is finished and a fresh one begun."""
         p = self.p
-        if not self.active or (k - self.active[-1].first_scan) >= p.submap_scans:
+        if restart:
+            self.finish_all(travelled)
+            self.active.append(self._new(k, pose))
+            self.active[-1].restart = True
+        elif not self.active or (k - self.active[-1].first_scan) >= p.submap_scans:
             self.active.append(self._new(k, pose))
         if len(self.active) > 2:
             self.finish(self.active.pop(0), travelled)
@@ -149,7 +162,8 @@ class SubmapGraph:
         else:
             prev = self.submaps[sm.index - 1]
             rel = relative_pose(prev.pose, sm.pose)
-            self.edges.append(Edge(prev.index, sm.index, rel, self.info_odo))
+            info = self.info_odo if not sm.restart else _LOST_INFORMATION
+            self.edges.append(Edge(prev.index, sm.index, rel, info))
             self.corrected.append(compose_pose(self.corrected[prev.index], rel))
         if p.loop_closure and sm.cloud is not None and self.close_loops(sm, travelled):
             opt = optimise_pose_graph(np.array(self.corrected), self.edges)

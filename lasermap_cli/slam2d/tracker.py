@@ -131,6 +131,7 @@ class Tracker:
         self.failures = 0  # failed scans since the last match (each doubles the search window)
         self.last_match_time: float | None = None
         self.searches = 0
+        self.restarts = 0  # fresh submaps begun after the track was lost
         self.searches_used = 0  # … whose pose was ICP's start
         self._scores: tuple[int, int, ScoreMap] | None = None  # target, its scans, score map
         self.inlier_history: list[float] = []  # inlier ratios of the last accepted matches
@@ -147,6 +148,17 @@ class Tracker:
             self.integrate(k, s)
         else:
             logger.debug("scan %d at %.3f s: %s", k, s.t_mid, match.reason)
+            if (
+                self._lost_for(s.t_mid) >= self.p.restart_after_s
+                and s.valid.sum() >= self.p.min_points
+            ):
+                # lost for good here: map anew from the held pose in a fresh submap, tied to
+                # the old ones by an edge that knows nothing; loop closure places it later
+                self.restarts += 1
+                self.failures = 0
+                self.last_match_time = s.t_mid
+                self.integrate(k, s, restart=True)
+                match = _Match(match.pose, f"{match.reason}; lost: mapping anew from here")
         self.record(s, match)
 
     # ------------------------------------------------------------------ steps
@@ -231,6 +243,10 @@ class Tracker:
             f"rms {last.rms:.3f} m)"
         )
         return self._failed(reason, last)
+
+    def _lost_for(self, t_mid: float) -> float:
+        """Seconds of failed scans up to ``t_mid`` (0 while the track holds)."""
+        return self._since_match(t_mid) if self.failures else 0.0
 
     def _since_match(self, t_mid: float) -> float:
         """Seconds from the last matched scan to ``t_mid`` (0 before the first)."""
@@ -383,9 +399,10 @@ class Tracker:
         self.pose = match.pose
         self.last_time = s.t_mid
 
-    def integrate(self, k: int, s: _Scan) -> None:
-        """Fuse the matched scan (de-skewed with the velocity) into the active submaps; it is
-        the next model's hint and origin."""
+    def integrate(self, k: int, s: _Scan, *, restart: bool = False) -> None:
+        """Fuse the matched scan (de-skewed with the velocity) into the active submaps (with
+        ``restart``: into a fresh one, the others finished); it is the next model's hint and
+        origin."""
         scan, valid = s.scan, s.valid
         r_int = s.ranges.copy()
         if self.p.deskew and scan.time_increment != 0 and np.any(self.vel):
@@ -394,7 +411,14 @@ class Tracker:
             bt = scan.beam_times - s.t_mid
             r_int = np.hypot(*deskew(np.where(valid[:, None], full, 0.0), bt, self.vel).T)
         self.graph.insert(
-            k, self.pose, scan.angle_min, scan.angle_increment, r_int, valid, self.travelled
+            k,
+            self.pose,
+            scan.angle_min,
+            scan.angle_increment,
+            r_int,
+            valid,
+            self.travelled,
+            restart=restart,
         )
         self.last_ranges = np.where(valid, r_int, np.nan)
         self.last_pose = self.pose.copy()
@@ -452,6 +476,7 @@ class Tracker:
             stationary_scans=self.stationary_scans,
             odometry_scans=self.odometry_scans,
             correlative_searches=self.searches_used,
+            restarts=self.restarts,
             max_unmatched_share=self.p.max_unmatched_share,
             lost_min_scans=self.p.lost_min_scans,
         )

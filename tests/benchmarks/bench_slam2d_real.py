@@ -6,7 +6,7 @@ For each log of ``../shared/data/carmen`` (Freiburg building 079, Intel Research
 `run_slam2d` with the default parameters (``--set key=value`` changes one, to judge a change on
 all logs) in a fresh process per log (so that the peak RSS is the log's) and reports the ATE
 after the SE(2) Umeyama alignment over all scans (RMSE, median, max), the yaw RMSE, the
-unmatched share, the verdict of the result (`Slam2dResult.lost_track`), loops, scans/s and
+unmatched share, the verdict of the result (`Slam2dResult.verdict`, `lost_track`), loops, scans/s and
 peak RSS. Writes tests/benchmarks/results/slam2d_real.json (with ``--first`` or ``--set``: a
 name that says so).
 
@@ -75,8 +75,11 @@ def run_log(path: Path, first: int | None, overrides: dict[str, Any]) -> dict[st
         "median_scan_interval_s": round(float(np.median(np.diff([s.stamp for s in scans]))), 3),
         "matched": matched,
         "unmatched_share": round(1 - matched / len(scans), 4),
-        "lost_track": getattr(res, "lost_track", None),
-        "verdict": getattr(res, "verdict", None),
+        "lost_track": res.lost_track,
+        "verdict": res.verdict,
+        "unmatched_stretches": len(res.unmatched_stretches),
+        "longest_unmatched_scans": max((u.scans for u in res.unmatched_stretches), default=0),
+        "correlative_searches": res.correlative_searches,
         "loop_closures": len(res.loops),
         "loop_candidates": res.loop_candidates,
         "accuracy": errors.to_dict(),

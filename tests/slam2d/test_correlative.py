@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -92,26 +93,39 @@ def test_keyframe_log_with_big_steps_tracks() -> None:
     assert check_tracking(res) is res
 
 
-def test_a_track_lost_for_good_fails_with_one_line() -> None:
+def test_a_lost_track_fails_with_one_line_and_maps_anew() -> None:
     t, truth = loop_path(12.0, 25.0)
     scans = make_scans(room_walls(), t, truth)
     # from scan 200 on the profiler sees another place (short segments strewn about, no
-    # room): nothing matches any more
+    # room): nothing matches the map any more
     rng = np.random.default_rng(3)
     start = rng.uniform([-2.0, -2.0], [14.0, 10.0], (80, 2))
     a = rng.uniform(0, np.pi, 80)
     clutter = np.column_stack([start, start + 0.4 * np.column_stack([np.cos(a), np.sin(a)])])
     moved = make_scans(clutter, t, truth, seed=5)
-    res = run_slam2d(scans[:200] + moved[200:], Slam2dParams(), initial_pose=truth[0])
-    assert res.lost_track
-    assert res.unmatched_stretches[-1].first in (200, 201)
-    assert not res.unmatched_stretches[-1].recovered
+    params = Slam2dParams()
+    res = run_slam2d(scans[:200] + moved[200:], params, initial_pose=truth[0])
+    lost = res.unmatched_stretches[0]
+    assert len(res.unmatched_stretches) == 1 and lost.first == 200
+    # after restart_after_s without a match the new place is mapped in a fresh submap
+    assert res.restarts == 1
+    assert lost.end - lost.start == pytest.approx(params.restart_after_s, abs=0.05)
+    assert lost.recovered and all(s.matched for s in res.status[lost.last + 1 :])
     with pytest.raises(Slam2dTrackingError) as err:
         check_tracking(res)
     msg = str(err.value)
     assert "\n" not in msg
-    assert msg.startswith("slam2d lost track: ")
-    assert "never recovered after scan 20" in msg
-    assert f"{res.unmatched} of {len(scans)} scans unmatched" in msg
-    # the same run tolerated (--allow-partial: the stage does not call check_tracking)
+    assert msg.startswith(f"slam2d lost track: {res.unmatched} of {len(scans)} scans unmatched")
+    assert "longest unmatched stretch: scans 200–" in msg
+    # tolerated (--allow-partial: the stage does not call check_tracking) the run has a pose
+    # for every scan
     assert res.poses.shape == (len(scans), 3)
+
+
+def test_a_track_lost_at_the_end_never_recovers() -> None:
+    t, truth = loop_path(6.0, 25.0)
+    scans = make_scans(room_walls(), t, truth)
+    blind = [dataclasses.replace(s, ranges=np.full_like(s.ranges, np.inf)) for s in scans[140:]]
+    res = run_slam2d(scans[:140] + blind, initial_pose=truth[0])
+    assert res.lost_track and not res.unmatched_stretches[-1].recovered
+    assert "never recovered after scan 140" in res.verdict
