@@ -37,9 +37,10 @@ def rotate(p: F64, yaw: float) -> F64:
     return np.column_stack([c * p[:, 0] - s * p[:, 1], s * p[:, 0] + c * p[:, 1]])
 
 
-# the edge into a submap begun after a lost track: σ 100 m, 100 rad (it only keeps the graph
-# connected; a loop closure places the submap)
-_LOST_INFORMATION = np.diag([1e-4, 1e-4, 1e-4])
+def _lost_information(sigma_xy: float, sigma_yaw: float) -> F64:
+    """The information of the edge into a submap begun after a lost track: the held pose, as
+    uncertain as the sensor may have moved while lost (a loop closure places the submap)."""
+    return np.diag([1 / sigma_xy**2, 1 / sigma_xy**2, 1 / sigma_yaw**2])
 
 
 def _information(sigma_xy: float, sigma_yaw_deg: float) -> F64:
@@ -60,7 +61,9 @@ class Submap:
     track: F64 = field(default_factory=lambda: np.zeros((0, 2)))  # same, in the submap frame
     cloud: PointMap | None = None
     centre: F64 = field(default_factory=lambda: np.zeros(2))
-    restart: bool = False  # begun after the track was lost: its edge to the last knows nothing
+    # begun after the track was lost: σ (m, rad) of its edge to the last (how far the sensor
+    # may have moved while lost); None: tracked
+    restart: tuple[float, float] | None = None
 
 
 class SubmapGraph:
@@ -93,17 +96,18 @@ class SubmapGraph:
         valid: NDArray[np.bool_],
         travelled: float,
         *,
-        restart: bool = False,
+        restart: tuple[float, float] | None = None,
     ) -> None:
         """Insert scan ``k`` (sensor ``pose`` in the odom frame, de-skewed ``ranges``) into the
         active submaps: a new submap starts every ``submap_scans`` scans, and the oldest of
         three is finished (``travelled``, m, widens its loop search). With ``restart`` (the
-        track was lost) every active submap is finished and a fresh one begun."""
+        track was lost; σ in m and rad of the motion while lost) every active submap is
+        finished and a fresh one begun."""
         p = self.p
-        if restart:
+        if restart is not None:
             self.finish_all(travelled)
             self.active.append(self._new(k, pose))
-            self.active[-1].restart = True
+            self.active[-1].restart = restart
         elif not self.active or (k - self.active[-1].first_scan) >= p.submap_scans:
             self.active.append(self._new(k, pose))
         if len(self.active) > 2:
@@ -162,7 +166,7 @@ class SubmapGraph:
         else:
             prev = self.submaps[sm.index - 1]
             rel = relative_pose(prev.pose, sm.pose)
-            info = self.info_odo if not sm.restart else _LOST_INFORMATION
+            info = self.info_odo if sm.restart is None else _lost_information(*sm.restart)
             self.edges.append(Edge(prev.index, sm.index, rel, info))
             self.corrected.append(compose_pose(self.corrected[prev.index], rel))
         if p.loop_closure and sm.cloud is not None and self.close_loops(sm, travelled):

@@ -148,16 +148,19 @@ class Tracker:
             self.integrate(k, s)
         else:
             logger.debug("scan %d at %.3f s: %s", k, s.t_mid, match.reason)
-            if (
-                self._lost_for(s.t_mid) >= self.p.restart_after_s
-                and s.valid.sum() >= self.p.min_points
-            ):
+            lost = self._lost_for(s.t_mid)
+            if lost >= self.p.restart_after_s and s.valid.sum() >= self.p.min_points:
                 # lost for good here: map anew from the held pose in a fresh submap, tied to
-                # the old ones by an edge that knows nothing; loop closure places it later
+                # the old ones as loosely as the sensor may have moved; loop closure places it
+                p = self.p
+                sigma = (
+                    max(p.odometry_sigma_xy, p.search_speed * lost),
+                    min(math.pi, max(math.radians(p.search_turn_rate_deg) * lost, 1e-3)),
+                )
                 self.restarts += 1
                 self.failures = 0
                 self.last_match_time = s.t_mid
-                self.integrate(k, s, restart=True)
+                self.integrate(k, s, restart=sigma)
                 match = _Match(match.pose, f"{match.reason}; lost: mapping anew from here")
         self.record(s, match)
 
@@ -215,7 +218,7 @@ class Tracker:
         confident = False
         if p.correlative != "always":
             confident = consider(self._icp(model, pts, start, pred, sigma))
-            if not confident and p.ransac == "fallback":
+            if not _good(p, last) and p.ransac == "fallback":  # only a failed match
                 confident = consider(self._icp(model, pts, start, pred, sigma, ransac=True))
         if p.correlative != "off" and not confident:
             # the smallest window in which the scan matches well: wider only when it does not
@@ -399,10 +402,10 @@ class Tracker:
         self.pose = match.pose
         self.last_time = s.t_mid
 
-    def integrate(self, k: int, s: _Scan, *, restart: bool = False) -> None:
+    def integrate(self, k: int, s: _Scan, *, restart: tuple[float, float] | None = None) -> None:
         """Fuse the matched scan (de-skewed with the velocity) into the active submaps (with
-        ``restart``: into a fresh one, the others finished); it is the next model's hint and
-        origin."""
+        ``restart``, the σ of the motion while lost: into a fresh one, the others finished);
+        it is the next model's hint and origin."""
         scan, valid = s.scan, s.valid
         r_int = s.ranges.copy()
         if self.p.deskew and scan.time_increment != 0 and np.any(self.vel):
