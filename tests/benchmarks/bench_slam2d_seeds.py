@@ -44,6 +44,24 @@ def _seeds(text: str) -> list[int]:
     return out
 
 
+def _false_accepts(poses: np.ndarray, gt: np.ndarray, matched: list[bool]) -> int:
+    """Matched scans whose tracked step (from the previous scan, in its frame) differs from the
+    true step by more than 3 cm or 1°: a match the check accepted that was wrong."""
+    count = 0
+    for k in range(1, len(poses)):
+        if not matched[k]:
+            continue
+        steps = []
+        for a, b in ((poses[k - 1], poses[k]), (gt[k - 1], gt[k])):
+            c, s = np.cos(-a[2]), np.sin(-a[2])
+            d = b[:2] - a[:2]
+            steps.append(np.array([c * d[0] - s * d[1], s * d[0] + c * d[1], b[2] - a[2]]))
+        e = steps[0] - steps[1]
+        e[2] = (e[2] + np.pi) % (2 * np.pi) - np.pi
+        count += bool(np.hypot(e[0], e[1]) > 0.03 or abs(e[2]) > np.radians(1.0))
+    return count
+
+
 def _one(preset: str, seed: int, overrides: dict[str, Any], until: float | None) -> dict[str, Any]:
     from lasermap_cli.slam2d import profiler_start_pose, run_slam2d
     from lasermap_cli.slam2d.slam import Slam2dParams
@@ -58,10 +76,16 @@ def _one(preset: str, seed: int, overrides: dict[str, Any], until: float | None)
     res = run_slam2d(scans, Slam2dParams(**overrides), initial_pose=profiler_start_pose(T_bp))
     wall = time.perf_counter() - started
     after = _errors(res.poses, gt)
+    false_accepts = _false_accepts(res.poses_odometry, gt, [st.matched for st in res.status])
     return {
         "seed": seed,
         "scans": len(scans),
         "matched": int(sum(s.matched for s in res.status)),
+        "unmatched_share": round(res.unmatched_share, 4),
+        "verdict": res.verdict,
+        # matched scans whose step from the previous scan is off the truth's by > 3 cm or > 1°
+        "false_accepts": false_accepts,
+        "false_accept_rate": round(false_accepts / max(1, len(scans)), 5),
         "loop_closures": len(res.loops),
         "scans_per_s": round(len(scans) / wall, 1),
         "accuracy_odometry": _errors(res.poses_odometry, gt),
@@ -113,6 +137,12 @@ def main() -> None:
         "ate_rmse_median_m": round(float(np.median(ate)), 4),
         "ate_rmse_worst_m": round(float(ate.max()), 4),
         "lost_track": int(sum(r["accuracy"]["ate_max_m"] > LOST_M for r in runs)),
+        "scans_per_s_min": min(r["scans_per_s"] for r in runs),
+        "scans_per_s_median": round(float(np.median([r["scans_per_s"] for r in runs])), 1),
+        "false_accept_rate": round(
+            sum(r["false_accepts"] for r in runs) / max(1, sum(r["scans"] for r in runs)), 5
+        ),
+        "unmatched_share_max": max(r["unmatched_share"] for r in runs),
         "wall_s": round(time.perf_counter() - started, 1),
         "runs": runs,
         "machine": {
@@ -133,7 +163,9 @@ def main() -> None:
         a = r["accuracy"]
         print(
             f"seed {r['seed']:3d}: ATE {a['ate_rmse_m'] * 100:6.1f} cm (max {a['ate_max_m'] * 100:6.1f}), "
-            f"yaw {a['yaw_rmse_deg']:.2f}°, {'ok' if r['meets_target'] else 'MISSES'}"
+            f"yaw {a['yaw_rmse_deg']:.2f}°, unmatched {r['unmatched_share'] * 100:.1f} %, "
+            f"{r['false_accepts']} false accepts, {r['scans_per_s']:.0f} scans/s, "
+            f"{'ok' if r['meets_target'] else 'MISSES'}"
         )
 
 
