@@ -4,7 +4,14 @@
     trajectory = base_trajectory(result.times, result.poses, T_base_profiler)
 
 `run_slam2d` takes any iterable of `LaserScan` (no log reading inside); `tracker` holds the
-per-scan steps (the front end), `submaps` the submaps and the pose graph (the back end).
+per-scan steps (the front end), `submaps` the submaps and the pose graph (the back end),
+`correlative` the branch-and-bound scan-to-map search the tracker falls back on when the
+prediction is wrong (a slow sensor rate, a sharp turn, a lost track).
+
+Whether a run failed is the result's: `Slam2dResult.verdict` is "" for a usable run, else
+one line (more than ``max_unmatched_share`` of the scans unmatched, or the log ends lost);
+`check_tracking` raises `Slam2dTrackingError` with it. `Slam2dResult.unmatched_stretches`
+says where (scan range, times, held position).
 
 Every stage works per beam or per grid cell on a few hundred to a few thousand of them, where
 numpy's fixed cost per call is most of the time; those loops (TSD sampling, ray-casting,
