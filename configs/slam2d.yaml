@@ -122,4 +122,5 @@ weak_warning_s: 1.0      # stretches of weakly observed scans at least this long
 map_resolution: 0.05     # occupancy cell size, m
 map_scan_stride: 2       # the rays of every n-th scan carve free space
 map_occupied_ratio: 0.4  # hits / (hits + misses) above this → occupied (as export-map's maps)
+allow_partial: false  # true: keep a run that lost track (warned) instead of failing the stage
 map_no_return_free: null  # a no-return carves free space up to this range, m; null: nothing (glass, black surfaces)

@@ -221,3 +221,29 @@ def test_too_little_free_space_fails_before_any_stage(
     code, err = _main(["run", str(log), "-o", str(out)], capsys)
     assert code == 6 and "MiB free on its device" in _errors(err)[0], err
     assert not (out / "config.yaml").exists()
+
+
+def test_a_lost_track_fails_unless_partial_runs_are_allowed(tmp_path: Path, capsys: Any) -> None:
+    """Half the walk's scans see nothing usable (a sensor blinded mid-walk): the verdict says
+    the track was lost, the stage fails with one line and writes nothing; --allow-partial keeps
+    the run with a warning."""
+    times, poses = loop_path(8.0, 10.0)
+    scans = make_scans(room_walls(), times, poses, beams=361)
+    entries = []
+    for k, scan in enumerate(scans):
+        ranges = scan.ranges if k < len(scans) // 2 else np.full_like(scan.ranges, np.inf)
+        stamp = 1_700_000_000.0 + scan.stamp
+        build = laserscan(
+            stamp,
+            ranges,
+            angle_min=scan.angle_min,
+            angle_increment=scan.angle_increment,
+            time_increment=0.0,
+        )
+        entries.append(Entry("/scan", SCAN, int(stamp * 1e9) + 1, build))
+    log = write_log(tmp_path / "blind", "bag", entries)
+    code, err = _main(["slam2d", str(log), "-o", str(tmp_path / "a")], capsys)
+    assert code == 5 and "lost track" in _errors(err)[0] and "allow" in _errors(err)[0], err
+    assert not (tmp_path / "a" / "trajectory_2d.tum").exists()
+    code, err = _main(["slam2d", str(log), "-o", str(tmp_path / "b"), "--allow-partial"], capsys)
+    assert code == 0 and "lost track" in err and (tmp_path / "b" / "trajectory_2d.tum").is_file()

@@ -36,6 +36,11 @@ def slam2d(
         help="nav_msgs/Odometry topic of the prior (default: the log's only one, else /tf "
         "odom → base_link when present; config use_odometry: false turns it off).",
     ),
+    allow_partial: bool = typer.Option(
+        False,
+        "--allow-partial",
+        help="Keep a run that lost track (warned) instead of failing with exit code 5.",
+    ),
 ) -> None:
     """Track the horizontal profiler with a TSD-grid SLAM (RANSAC + point-to-line ICP, no IMU or
     odometry needed; wheel odometry in the log becomes the motion prior), close loops between
@@ -54,7 +59,12 @@ def slam2d(
     from lasermap_cli.progress import progress_bar
     from lasermap_cli.stages.slam2d import slam2d as run_slam2d
 
-    cfg = load_config(Slam2dConfig, config, odometry_topic=odometry_topic)
+    cfg = load_config(
+        Slam2dConfig,
+        config,
+        odometry_topic=odometry_topic,
+        allow_partial=True if allow_partial else None,
+    )
     sensors = SensorOptions(rig=rig, profiler_topic=profiler_topic)
     figures = execute(
         "slam2d", out, lambda: run_slam2d(log, out, cfg, sensors, progress=progress_bar)

@@ -160,6 +160,11 @@ class Slam2dConfig(StageConfig):
     map_occupied_ratio: float = Field(
         0.4, gt=0, lt=1, description="hits/(hits+misses) above → occupied (maps.occupancy)"
     )
+    allow_partial: bool = Field(
+        False,
+        description="keep and write a run whose verdict says it lost track (too many "
+        "unmatched scans, or lost for good) instead of failing the stage",
+    )
     map_no_return_free: float | None = Field(
         None,
         gt=0,

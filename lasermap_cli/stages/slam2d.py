@@ -108,6 +108,12 @@ def slam2d(
     if (said := order.describe("scans")) is not None:
         logger.warning("slam2d: %s: %s", profiler.topic, said)
     _check(result, odometry, odometry_source, profiler.topic)
+    if result.verdict:  # a track lost: a wrong trajectory is worse than none
+        if not config.allow_partial:
+            raise StageError(
+                f"{result.verdict} (set slam2d allow_partial: true, or --allow-partial, to keep it)"
+            )
+        logger.warning("%s; kept (allow_partial)", result.verdict)
     trajectory = base_trajectory(result.times, result.poses, T_base_profiler)
     with staged_outputs(out) as stage:
         _write_outputs(stage, scans, trajectory, T_base_profiler, config)
@@ -194,6 +200,11 @@ def _section(
         )
     matched = int(sum(s.matched for s in result.status))
     return {
+        "verdict": result.verdict or "ok",
+        "unmatched_share": round(result.unmatched_share, 4),
+        "lost_track": result.lost_track,
+        "restarts": result.restarts,
+        "unmatched_stretches": [u.to_dict() for u in result.unmatched_stretches],
         "topic": topic,
         "scans": len(result.status),
         "matched": matched,
