@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from lasermap_cli.config.base import StageConfig
 
@@ -13,6 +13,14 @@ __all__ = ["Slam2dConfig"]
 
 class Slam2dConfig(StageConfig):
     """TSD-grid tracking, RANSAC + ICP registration, submaps, loop closure and the output map."""
+
+    @field_validator("ransac", "correlative", mode="before")
+    @classmethod
+    def _yaml_off(cls, value: object) -> object:
+        # YAML 1.1 reads a bare `off` as false (and `on` as true): take it as the word meant
+        if value is False:
+            return "off"
+        return value
 
     # TSD grid (the map the scans are tracked against)
     cell_size: float = Field(0.05, gt=0, description="TSD cell size, m")

@@ -38,3 +38,13 @@ def test_bad_value_and_bad_yaml(tmp_path: Path) -> None:
         load_config(Example, path)
     with pytest.raises(ConfigError, match="not found"):
         load_config(Example, tmp_path / "none.yaml")
+
+
+def test_a_bare_yaml_off_means_the_word(tmp_path: Path) -> None:
+    """YAML 1.1 reads `off` as false; the switches whose values are words take it as 'off'."""
+    from lasermap_cli.config.slam2d import Slam2dConfig
+
+    path = tmp_path / "slam2d.yaml"
+    path.write_text("correlative: off\nransac: off\n")
+    config = load_config(Slam2dConfig, path)
+    assert config.correlative == "off" and config.ransac == "off"
