@@ -38,5 +38,8 @@ def compare_maps(
         f"occupied IoU = {result.iou_occupied:.4f} (within one cell: "
         f"{result.iou_occupied_tolerant:.4f}); occupied cells {result.occupied_a:,} / "
         f"{result.occupied_b:,}, both {result.occupied_both:,}; grid {result.shape[1]}×"
-        f"{result.shape[0]} at {result.resolution:g} m"
+        f"{result.shape[0]} at {result.resolution:g} m\n"
+        f"A against B within {result.tolerance:g} m: occupied precision "
+        f"{result.occupied_precision:.3f}, recall {result.occupied_recall:.3f}; free recall "
+        f"{result.free_recall:.3f}; free cells outside B's free space {result.free_outside:.2%}"
     )

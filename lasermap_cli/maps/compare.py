@@ -17,6 +17,13 @@ over K compared cells. ``delta_percent`` compares every cell known in at least o
 unknown in both are never counted. IoU = |occ_a ∩ occ_b| / |occ_a ∪ occ_b| over the union grid;
 ``iou_occupied_tolerant`` counts an occupied cell as matched when the other grid has an
 occupied cell within one cell (8-neighbourhood), the usual allowance for 1-cell shifts.
+
+Against a reference ``b`` (ground truth), within ``tolerance`` metres: occupied *precision*
+(the share of ``a``'s occupied cells with an occupied reference cell that near) and *recall*
+(the share of the reference's occupied cells with an occupied cell of ``a`` that near); *free
+recall* (of the reference's free cells that ``a`` knows, the share ``a`` calls free) and *free
+outside* (the share of ``a``'s free cells farther than the tolerance from any free reference
+cell: free space behind walls or outside the building, a hazard for a planner).
 """
 
 from __future__ import annotations
@@ -62,6 +69,11 @@ class GridComparison:
     origin: tuple[float, float]
     shape: tuple[int, int]
     unknown_included: bool = True
+    tolerance: float = 0.0
+    occupied_precision: float = 1.0
+    occupied_recall: float = 1.0
+    free_recall: float = 1.0
+    free_outside: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
@@ -132,8 +144,19 @@ def _dilate(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
     return np.asarray(binary_dilation(mask, structure=np.ones((3, 3), bool)), bool)
 
 
-def compare_grids(a: GridLike, b: GridLike) -> GridComparison:
-    """Percentage difference and occupied IoU of grids ``a`` and ``b`` (see the module doc)."""
+def _near(mask: NDArray[np.bool_], cells: float) -> NDArray[np.bool_]:
+    """Cells within ``cells`` (Euclidean, in cells) of a cell of ``mask``."""
+    from scipy.ndimage import distance_transform_edt
+
+    if not mask.any():
+        return np.zeros_like(mask)
+    return np.asarray(distance_transform_edt(~mask) <= cells + 1e-9, bool)
+
+
+def compare_grids(a: GridLike, b: GridLike, *, tolerance: float = 0.1) -> GridComparison:
+    """Percentage difference and occupied IoU of grids ``a`` and ``b``, and ``a``'s occupied
+    precision/recall and free recall/outside against ``b`` within ``tolerance`` m (see the
+    module doc)."""
     da, db, res, origin = union_resample(a, b)
     ua, ub = occupancy_values(da), occupancy_values(db)
     known_a, known_b = da >= 0, db >= 0
@@ -151,6 +174,16 @@ def compare_grids(a: GridLike, b: GridLike) -> GridComparison:
     # tolerant IoU: matched cells count once per grid, averaged over the two grids
     tol_inter = 0.5 * (matched_a + matched_b)
     tol_union = n_a + n_b - tol_inter
+    cells = tolerance / res
+    free_a, free_b = da == 0, db == 0
+    n_free_a, n_free_b_seen = int(free_a.sum()), int((free_b & known_a).sum())
+    ratios = {
+        "occupied_precision": (int((occ_a & _near(occ_b, cells)).sum()), n_a, 1.0),
+        "occupied_recall": (int((occ_b & _near(occ_a, cells)).sum()), n_b, 1.0),
+        "free_recall": (int((free_b & free_a).sum()), n_free_b_seen, 1.0),
+        "free_outside": (int((free_a & ~_near(free_b, cells)).sum()), n_free_a, 0.0),
+    }
+    shares = {k: num / den if den else empty for k, (num, den, empty) in ratios.items()}
     state_a = np.where(occ_a, 2, np.where(known_a, 1, 0))
     state_b = np.where(occ_b, 2, np.where(known_b, 1, 0))
     return GridComparison(
@@ -169,4 +202,9 @@ def compare_grids(a: GridLike, b: GridLike) -> GridComparison:
         resolution=res,
         origin=origin,
         shape=(int(da.shape[0]), int(da.shape[1])),
+        tolerance=float(tolerance),
+        occupied_precision=shares["occupied_precision"],
+        occupied_recall=shares["occupied_recall"],
+        free_recall=shares["free_recall"],
+        free_outside=shares["free_outside"],
     )

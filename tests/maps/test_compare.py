@@ -59,3 +59,29 @@ def test_one_cell_shift_tolerant_iou() -> None:
     b[11, :] = 100
     r = compare_grids(grid(a.tolist()), grid(b.tolist()))
     assert r.iou_occupied == 0.0 and r.iou_occupied_tolerant == 1.0
+
+
+def test_precision_recall_and_free_space_outside_the_reference() -> None:
+    """A reference room (walls occupied, inside free, outside unknown) against an estimate with
+    one wall shifted by a cell, a missing wall and free space carved through the far wall."""
+    truth = np.full((40, 40), -1, np.int8)
+    truth[5:35, 5:35] = 0
+    truth[5, 5:35] = truth[34, 5:35] = truth[5:35, 5] = truth[5:35, 34] = 100
+    estimate = truth.copy()
+    estimate[5, 5:35] = 0  # the south wall moved north by one cell
+    estimate[6, 5:35] = 100
+    estimate[5:35, 5] = 0  # the west wall missing (seen as free)
+    estimate[10:20, 34:40] = 0  # free through the east wall and beyond
+    r = compare_grids(grid(estimate.tolist()), grid(truth.tolist()), tolerance=0.1)
+    assert r.tolerance == 0.1
+    # 0.1 m is one cell of 0.1 m: the shifted wall matches, the missing one does not
+    assert r.occupied_precision == pytest.approx(1.0)
+    # missing: the west wall but its two cells next to a remaining wall, and the east wall's
+    # carved stretch but its two ends
+    missing = (30 - 2) + (10 - 2)
+    assert r.occupied_recall == pytest.approx(1 - missing / int((truth == 100).sum()))
+    # farther than one cell from the reference's free cells: beyond the east wall, and three
+    # corner cells of the moved and missing walls (diagonal: √2 cells from the inside)
+    beyond = int((estimate[10:20, 35:40] == 0).sum()) + 3
+    assert r.free_outside == pytest.approx(beyond / int((estimate == 0).sum()))
+    assert r.free_recall == pytest.approx(1 - 28 / 28**2)  # the moved wall covers a free row
