@@ -71,6 +71,47 @@ class Problem:
         return float(ape["translation_m"]["rmse"]), float(ape["rotation_deg"]["rmse"])
 
 
+def inject_drift(
+    poses: F64,
+    *,
+    seed: int,
+    along_m: float = 0.5,
+    yaw_deg: float = 2.0,
+    lateral_m: float = 0.05,
+) -> F64:
+    """``poses`` (N, 4, 4) with a smooth low-frequency error growing along the walk (issue 21).
+
+    With ``u`` the fraction of the path walked: a shift along the survey's main axis (the
+    principal direction of its positions: a corridor's axis) and a heading error (each pose
+    turned about itself) that grow from 0 to at most ``along_m`` and ``yaw_deg`` (reached near
+    the end: a power ``u^p`` with a seeded ``p`` in [1, 2], a seeded slow wiggle and sign), and a
+    wander across that axis (a seeded random walk smoothed over a tenth of the path) of at most
+    ``lateral_m``. The error is a smooth function of the distance walked in the map frame (no
+    jump where the walk turns). The same ``seed`` gives the same error."""
+    rng = np.random.default_rng(seed)
+    step = np.linalg.norm(np.diff(poses[:, :2, 3], axis=0), axis=1)
+    u = np.concatenate([[0.0], np.cumsum(step)]) / max(float(step.sum()), 1e-9)
+
+    def growth() -> F64:
+        wiggle = 0.25 * np.sin(2.0 * np.pi * rng.uniform(0.5, 1.5) * u + rng.uniform(0, 2 * np.pi))
+        g = u ** rng.uniform(1.0, 2.0) * (1.0 + wiggle)
+        return rng.choice([-1.0, 1.0]) * g / np.abs(g).max()
+
+    along, yaw = along_m * growth(), np.radians(yaw_deg) * growth()
+    walk = gaussian_filter1d(np.cumsum(rng.normal(size=len(u))), 0.1 * len(u), mode="nearest")
+    walk -= walk[0]
+    lateral = lateral_m * walk / max(float(np.abs(walk).max()), 1e-12)
+    xy = poses[:, :2, 3] - poses[:, :2, 3].mean(axis=0)
+    axis = np.linalg.eigh(xy.T @ xy)[1][:, -1]
+    across = np.array([-axis[1], axis[0]])
+    out = poses.copy()
+    out[:, :2, 3] += along[:, None] * axis + lateral[:, None] * across
+    out[:, :3, :3] = np.einsum(
+        "nij,njk->nik", Rotation.from_euler("z", yaw[:, None]).as_matrix(), poses[:, :3, :3]
+    )
+    return out
+
+
 def make_problem(survey: SimulatedSurvey, *, seed: int = 1) -> Problem:
     import open3d as o3d
 
