@@ -8,6 +8,26 @@ min_separation: 1.5      # pairs only between points recorded this far apart, s:
                          # return sweep (well under one 6 s period later) already sees the same
                          # surfaces from elsewhere in the gait (1.5 s: 13 mm RMS vs 16 mm at 6 s)
 
+# --- step 0: coarse before fine (issue 21): rigid sections of the walk registered against each
+# other by point-to-plane ICP in x, y and heading (the association shrinking level by level,
+# a prior holding what the surfaces leave free, e.g. along a bare corridor), revisits found
+# within a radius growing with the distance walked, one pose graph over the sections (robust,
+# scipy); height, roll and pitch are left alone (the floor holds). Off: on injected drift it
+# halves the error but does not reach the semi-rigid step's reach yet
+# (tests/benchmarks/bench_refine_drift.py)
+coarse: false
+coarse_section_s: 3.0    # a section every this many seconds (one sweep of the scanner's head)
+coarse_voxel: 0.1        # finest voxel of the section clouds, m
+coarse_match_start: 1.0  # widest association distance, m (3σ of the guess, at most this)
+coarse_match_end: 0.1    # last association distance (halved down to it), m
+coarse_min_overlap: 0.05 # share of a section's flat, upright points paired to keep a link
+coarse_neighbours: 2     # sections linked along the walk
+coarse_rounds: 2         # register + solve rounds, each from the last solution
+coarse_odometry_sigma: 0.05    # σ of the input's relative motion, m/√m walked
+coarse_odometry_sigma_deg: 0.5 # … of its heading, deg/√m walked
+loop_radius: 10.0        # sections this close horizontally are candidate links, m
+loop_radius_growth: 0.05 # … plus this much per metre walked between them
+
 # --- step 1: globally consistent scan matching (LUM) over rigid sections
 section_every: 100       # a section representative every N slices (sections span ±N slices)
 section_iterations: 0    # LUM iterations (0: skip; the planar SLAM is already consistent)

@@ -18,6 +18,33 @@ class RefineConfig(StageConfig):
     min_separation: float = Field(
         1.5, gt=0, description="pairs only between points this far apart in time, s"
     )
+    # step 0: coarse before fine, rigid sections registered against each other (pose graph)
+    coarse: bool = Field(
+        False, description="register sections first (x, y, heading; the floor held)"
+    )
+    coarse_section_s: float = Field(3.0, gt=0, description="a section every this many seconds")
+    coarse_voxel: float = Field(0.1, gt=0, description="finest voxel of the section clouds, m")
+    coarse_match_start: float = Field(
+        1.0, gt=0, description="first association distance, m (halved level by level)"
+    )
+    coarse_match_end: float = Field(0.1, gt=0, description="last association distance, m")
+    coarse_min_overlap: float = Field(
+        0.05, gt=0, le=1, description="share of a section's points paired to keep a link"
+    )
+    coarse_neighbours: int = Field(2, ge=1, description="sections linked along the walk")
+    coarse_rounds: int = Field(2, ge=1, description="register + solve rounds")
+    coarse_odometry_sigma: float = Field(
+        0.05, gt=0, description="σ of the input's relative motion, m/√m walked"
+    )
+    coarse_odometry_sigma_deg: float = Field(
+        0.5, gt=0, description="… of its heading, deg/√m walked"
+    )
+    loop_radius: float = Field(
+        10.0, gt=0, description="sections this close horizontally are candidate links, m"
+    )
+    loop_radius_growth: float = Field(
+        0.05, ge=0, description="… plus this much per metre walked between them"
+    )
     # step 1: globally consistent scan matching over sections (LUM)
     section_every: int = Field(100, ge=2, description="a section representative every N slices")
     section_iterations: int = Field(0, ge=0, description="LUM iterations over the sections")

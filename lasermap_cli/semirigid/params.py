@@ -21,6 +21,19 @@ class RefineParams:
 
     # pairs
     min_separation: float = 1.5  # pairs only between points this far apart in time, s
+    # step 0: coarse before fine, rigid sections registered against each other (pose graph)
+    coarse: bool = False  # run the coarse step (x, y and heading of sections; floor held)
+    coarse_section_s: float = 3.0  # a section every this many seconds
+    coarse_voxel: float = 0.1  # finest voxel of the section clouds
+    coarse_match_start: float = 1.0  # first association distance; halved level by level
+    coarse_match_end: float = 0.1  # last association distance
+    coarse_min_overlap: float = 0.05  # share of a section's points paired to keep a link
+    coarse_neighbours: int = 2  # sections linked along the walk
+    coarse_rounds: int = 2  # register + solve rounds (each from the last solution)
+    coarse_odometry_sigma: float = 0.05  # σ of the input's relative motion, m/√m walked
+    coarse_odometry_sigma_deg: float = 0.5  # … of its heading, deg/√m walked
+    loop_radius: float = 10.0  # sections this close (horizontally) are candidate links
+    loop_radius_growth: float = 0.05  # … plus this much per metre walked between them
     # step 1: globally consistent scan matching over sections (LUM)
     section_every: int = 100  # a section representative every N slices
     section_iterations: int = 0  # outer iterations over the sections (0: skip the step)

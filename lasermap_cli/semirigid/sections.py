@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 __all__ = [
     "nearest_section",
     "section_representatives",
+    "section_representatives_by_time",
     "spread_section_twists",
     "voxel_subsample",
 ]
@@ -54,6 +55,21 @@ def section_representatives(n_nodes: int, every: int) -> I64:
     if reps[-1] != n_nodes - 1:
         reps = np.append(reps, n_nodes - 1)
     return reps
+
+
+def section_representatives_by_time(node_times: F64, length: float) -> I64:
+    """Node indices of section representatives about ``length`` seconds apart: the first node,
+    the node nearest each multiple of ``length`` after it, and the last (no duplicates)."""
+    n = len(node_times)
+    span = float(node_times[-1] - node_times[0])
+    count = max(round(span / max(length, 1e-9)), 1)
+    marks = node_times[0] + span * np.arange(count + 1) / count
+    reps = np.clip(np.searchsorted(node_times, marks), 0, n - 1)
+    left = np.clip(reps - 1, 0, n - 1)
+    closer = np.abs(node_times[left] - marks) < np.abs(node_times[reps] - marks)
+    reps = np.where(closer, left, reps)
+    reps[0], reps[-1] = 0, n - 1
+    return np.unique(reps).astype(np.int64)
 
 
 def nearest_section(nodes: I64, reps: I64) -> I64:

@@ -44,6 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lasermap_cli.errors import StageError
+from lasermap_cli.semirigid.coarse import CoarseResult, coarse_register
 from lasermap_cli.semirigid.consistent import lum_links
 from lasermap_cli.semirigid.gait import GaitPrior, estimate_step_frequency
 from lasermap_cli.semirigid.ground import estimate_floor_height, floor_candidates
@@ -151,6 +152,7 @@ class RefineResult:
     points_semirigid: int = 0
     converged: bool = False
     gait_step_hz: float | None = None
+    coarse: CoarseResult | None = None  # the coarse step's section graph (None: not run)
 
 
 def _max_step(xi: F64) -> tuple[float, float]:
@@ -515,6 +517,12 @@ def refine_trajectory(
     """
     node_times = np.asarray(node_times, np.float64)
     _check_inputs(points_base, node_times, params)
+    coarse = None
+    if params.coarse:
+        coarse = coarse_register(
+            points_base, np.asarray(node_of_point, np.int64), node_times, poses, params
+        )
+        poses = coarse.poses
     problem = Refinement(
         points_base, times, np.asarray(node_of_point, np.int64), node_times, poses, params
     )
@@ -563,4 +571,5 @@ def refine_trajectory(
         points_semirigid=len(problem.semirigid),
         converged=converged,
         gait_step_hz=problem.step_hz,
+        coarse=coarse,
     )
