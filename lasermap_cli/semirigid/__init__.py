@@ -4,7 +4,9 @@ optimised until the cloud agrees with itself.
 `refine_trajectory` is the entry point (arrays and a `RefineParams` in, refined slice poses and
 per-iteration figures out; the refine stage in `lasermap_cli.stages.refine` does the I/O);
 `semirigid.Refinement` owns the problem's state. The steps live in small modules: `pairs`
-(closest points far apart in time, normals), `consistent` (LUM over sections), `linear`
+(closest points far apart in time, normals), `coarse` (the optional coarse step: sections
+registered pairwise, revisits, a pose graph in x, y and heading), `consistent` (LUM over
+sections), `linear`
 (block-sparse system and factorisation), `terms` (chain, position prior, floor, gauge), `robust`
 (M-estimator weights), `ground` (floor plane), `poses` (interpolation and twist updates),
 `sections` (subsampling, section representatives), `params` (the parameters).

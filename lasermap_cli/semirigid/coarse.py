@@ -72,17 +72,20 @@ class SectionLinks:
 def candidate_links(
     centres: F64, walked: F64, *, radius: float, growth: float, neighbours: int = 2
 ) -> SectionLinks:
-    """Section pairs that may overlap: the ``neighbours`` next sections along the walk, and any
-    two whose rig positions ``centres`` (S, 2+) lie within ``radius + growth · w`` of each other
-    horizontally, ``w`` the distance walked between them (``walked`` (S,): the path length at
-    each section, m)."""
+    """Section pairs that may overlap: the ``neighbours`` next sections along the walk, and
+    revisits: any two whose rig positions ``centres`` (S, 2+) lie within ``radius + growth · w``
+    of each other horizontally while the walk between them, ``w`` long (``walked`` (S,): the
+    path length at each section, m), is longer than their distance by more than ``radius``."""
     n = len(centres)
     lo, hi = np.triu_indices(n, k=1)
     lo, hi = lo.astype(np.int64), hi.astype(np.int64)
     between = np.abs(walked[hi] - walked[lo])
     apart = np.linalg.norm(centres[hi, :2] - centres[lo, :2], axis=1)
     along = hi - lo <= neighbours
-    near = along | (apart <= radius + growth * between)
+    # a revisit: close now, but the walk between them went away and came back (its length
+    # exceeds the straight line by more than the radius)
+    revisit = (apart <= radius + growth * between) & (between > apart + radius)
+    near = along | revisit
     return SectionLinks(lo[near], hi[near], ~along[near])
 
 
@@ -228,7 +231,7 @@ def _register_pair(
     p = params
     pose = init.copy()
     info = np.zeros((3, 3))
-    n_pairs, share = 0, 0.0
+    n_pairs, share, arm = 0, 0.0, 1.0
     # the initial guess's σ: its position's, and its heading's at the cloud's typical range
     cov = np.linalg.inv(prior)
     reach = float(np.sqrt(np.mean(np.sum(source.local[:, :2] ** 2, axis=1))))

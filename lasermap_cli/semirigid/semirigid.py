@@ -513,7 +513,9 @@ def refine_trajectory(
     node_times: (N,) one time per slice, increasing; poses: (N, 4, 4) initial ``T_map_base`` at
     ``node_times``. Distances in metres, times in seconds. ``progress`` is advanced once per
     outer iteration (``section_iterations + semirigid_iterations`` in all, fewer when converged
-    early). Returns the refined poses at ``node_times`` with per-iteration figures.
+    early; the coarse step, ``params.coarse``, does not advance it). Returns the refined poses
+    at ``node_times`` with per-iteration figures and, with the coarse step, its section graph
+    (`RefineResult.coarse`).
     """
     node_times = np.asarray(node_times, np.float64)
     _check_inputs(points_base, node_times, params)
