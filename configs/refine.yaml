@@ -12,9 +12,10 @@ min_separation: 1.5      # pairs only between points recorded this far apart, s:
 # other by point-to-plane ICP in x, y and heading (the association shrinking level by level,
 # a prior holding what the surfaces leave free, e.g. along a bare corridor), revisits found
 # within a radius growing with the distance walked, one pose graph over the sections (robust,
-# scipy); height, roll and pitch are left alone (the floor holds). Off: on injected drift it
-# halves the error but does not reach the semi-rigid step's reach yet
-# (tests/benchmarks/bench_refine_drift.py)
+# scipy); height, roll and pitch are left alone (the floor holds). Off: on injected drift
+# (0.5 m / 2° / 5 cm, sample preset, seeds 1-4) it lowers the final ATE on three seeds of four
+# (127-152 mm → 48-87 mm) and raises it on one (137 → 143 mm); the registration of clouds
+# still blurred by the gait is biased (≈1° per link) — tests/benchmarks/bench_refine_drift.py
 coarse: false
 coarse_section_s: 3.0    # a section every this many seconds (one sweep of the scanner's head)
 coarse_voxel: 0.1        # finest voxel of the section clouds, m

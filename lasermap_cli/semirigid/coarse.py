@@ -362,15 +362,14 @@ class CoarseResult:
     wall_s: float
 
     def weak(self, ratio: float = 10.0) -> list[list[str]]:
-        """Per section the directions its links pinned little: unlinked, or a position σ more
-        than ``ratio`` times its better position σ (along a bare corridor: ``along``)."""
+        """Per section the directions its links pinned little: a position σ infinite or more
+        than ``ratio`` times its better one (along a bare corridor: ``along``), a heading σ
+        infinite (every direction of an unlinked section)."""
         out: list[list[str]] = []
         for s in self.sigma:
-            if not np.isfinite(s).any():
-                out.append(list(_AXES))
-                continue
             best = min(s[0], s[1])
-            out.append([a for a, v in zip(_AXES[:2], s[:2], strict=True) if not v <= ratio * best])
+            weak = [a for a, v in zip(_AXES[:2], s[:2], strict=True) if not v <= ratio * best]
+            out.append(weak + (["yaw"] if not np.isfinite(s[2]) else []))
         return out
 
     def as_dict(self) -> dict[str, Any]:
@@ -461,10 +460,11 @@ def _sigma(n_sections: int, edges: list[Edge]) -> F64:
         info[e.a] += ad_inv.T @ e.info @ ad_inv
     out = np.full((n_sections, 3), np.inf)
     for k in range(n_sections):
-        if not np.any(info[k]):
-            continue
-        cov = np.linalg.pinv(info[k], hermitian=True)
-        out[k] = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        val, vec = np.linalg.eigh(0.5 * (info[k] + info[k].T))
+        free = val <= 1e-9 * max(float(val.max()), 1e-300)
+        var = (vec[:, ~free] ** 2 / val[~free]).sum(axis=1)
+        pinned = ~(np.abs(vec[:, free]) > 1e-6).any(axis=1)  # no free direction moves it
+        out[k] = np.where(pinned, np.sqrt(var), np.inf)
         out[k, 2] = np.degrees(out[k, 2])
     return out
 

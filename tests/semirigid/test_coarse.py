@@ -14,6 +14,7 @@ from lasermap_cli.semirigid.coarse import (
     _odometry_information,
     _register_pair,
     _Section,
+    _sigma,
     candidate_links,
     coarse_register,
     solve_pose_graph,
@@ -152,3 +153,12 @@ def test_coarse_register_removes_a_drift_round_a_room() -> None:
     assert before > 0.25 and after < 0.05
     assert np.allclose(result.poses[:, 2, 3], drifted[:, 2, 3])  # the height stays
     assert result.loop.any() and len(result.as_dict()["sections"]) == len(result.moved_m)
+
+
+def test_section_sigma_is_infinite_where_the_links_leave_a_direction_free() -> None:
+    # one link whose pairs pinned across and the heading only (a corridor along x)
+    edge = Edge(0, 1, np.array([1.0, 0.0, 0.0]), np.diag([0.0, 1e4, 1e6]))
+    sigma = _sigma(3, [edge])
+    assert np.isinf(sigma[:2, 0]).all() and np.isfinite(sigma[:2, 1:]).all()
+    assert np.isinf(sigma[2]).all()  # unlinked
+    np.testing.assert_allclose(sigma[1, 1], 0.01)
