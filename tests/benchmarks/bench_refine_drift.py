@@ -2,7 +2,9 @@
 error growing along the walk (up to 0.5 m along the corridor, 2° of yaw, 5 cm lateral), handed
 to `refine_trajectory`; figures against ground truth per seed: the final cloud's inlier RMS to
 the true scene (points within 0.3 m), the same with the true trajectory, 6-DoF ATE and rotation
-RMSE (SE(3) Umeyama, as `lasermap evaluate`), wall time. Writes one JSON line per seed.
+RMSE (SE(3) Umeyama, as `lasermap evaluate`), wall time. Prints one JSON line per seed (and
+writes them to ``--out``); tests/benchmarks/results/refine_drift.json keeps the figures that
+configs/refine.yaml quotes (coarse step off and on, loop and loop-free walks, several seeds).
 
     .venv/bin/python tests/benchmarks/bench_refine_drift.py --preset sample --seeds 1 2 3 \\
         [--set section_iterations=0] [--out results/refine_drift.json]
