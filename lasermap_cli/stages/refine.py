@@ -186,6 +186,7 @@ def _section(
         "floor_height": result.floor_height,
         "gait_step_hz": result.gait_step_hz,
         "converged": result.converged,
+        "coarse": result.coarse.as_dict() if result.coarse is not None else None,
         "iterations": [it.as_dict() for it in iterations],
         "robust": {
             "kernel": config.robust_kernel,
