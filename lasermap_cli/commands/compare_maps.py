@@ -40,6 +40,7 @@ def compare_maps(
         f"{result.occupied_b:,}, both {result.occupied_both:,}; grid {result.shape[1]}×"
         f"{result.shape[0]} at {result.resolution:g} m\n"
         f"A against B within {result.tolerance:g} m: occupied precision "
-        f"{result.occupied_precision:.3f}, recall {result.occupied_recall:.3f}; free recall "
+        f"{result.occupied_precision:.3f}, recall {result.occupied_recall:.3f} (of what A "
+        f"saw: {result.occupied_recall_seen:.3f}); free recall "
         f"{result.free_recall:.3f}; free cells outside B's free space {result.free_outside:.2%}"
     )

@@ -20,7 +20,9 @@ occupied cell within one cell (8-neighbourhood), the usual allowance for 1-cell 
 
 Against a reference ``b`` (ground truth), within ``tolerance`` metres: occupied *precision*
 (the share of ``a``'s occupied cells with an occupied reference cell that near) and *recall*
-(the share of the reference's occupied cells with an occupied cell of ``a`` that near); *free
+(the share of the reference's occupied cells with an occupied cell of ``a`` that near; and the
+same over the reference's cells within the tolerance of a cell ``a`` knows: walls the survey
+never saw do not count against the map); *free
 recall* (of the reference's free cells that ``a`` knows, the share ``a`` calls free) and *free
 outside* (the share of ``a``'s free cells farther than the tolerance from any free reference
 cell: free space behind walls or outside the building, a hazard for a planner).
@@ -72,6 +74,7 @@ class GridComparison:
     tolerance: float = 0.0
     occupied_precision: float = 1.0
     occupied_recall: float = 1.0
+    occupied_recall_seen: float = 1.0
     free_recall: float = 1.0
     free_outside: float = 0.0
 
@@ -176,10 +179,16 @@ def compare_grids(a: GridLike, b: GridLike, *, tolerance: float = 0.1) -> GridCo
     tol_union = n_a + n_b - tol_inter
     cells = tolerance / res
     free_a, free_b = da == 0, db == 0
+    seen = _near(known_a, cells)  # the reference's cells ``a`` observed (within the tolerance)
     n_free_a, n_free_b_seen = int(free_a.sum()), int((free_b & known_a).sum())
     ratios = {
         "occupied_precision": (int((occ_a & _near(occ_b, cells)).sum()), n_a, 1.0),
         "occupied_recall": (int((occ_b & _near(occ_a, cells)).sum()), n_b, 1.0),
+        "occupied_recall_seen": (
+            int((occ_b & seen & _near(occ_a, cells)).sum()),
+            int((occ_b & seen).sum()),
+            1.0,
+        ),
         "free_recall": (int((free_b & free_a).sum()), n_free_b_seen, 1.0),
         "free_outside": (int((free_a & ~_near(free_b, cells)).sum()), n_free_a, 0.0),
     }
@@ -205,6 +214,7 @@ def compare_grids(a: GridLike, b: GridLike, *, tolerance: float = 0.1) -> GridCo
         tolerance=float(tolerance),
         occupied_precision=shares["occupied_precision"],
         occupied_recall=shares["occupied_recall"],
+        occupied_recall_seen=shares["occupied_recall_seen"],
         free_recall=shares["free_recall"],
         free_outside=shares["free_outside"],
     )

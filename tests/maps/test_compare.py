@@ -85,3 +85,14 @@ def test_precision_recall_and_free_space_outside_the_reference() -> None:
     beyond = int((estimate[10:20, 35:40] == 0).sum()) + 3
     assert r.free_outside == pytest.approx(beyond / int((estimate == 0).sum()))
     assert r.free_recall == pytest.approx(1 - 28 / 28**2)  # the moved wall covers a free row
+
+
+def test_walls_the_map_never_saw_do_not_count_against_its_seen_recall() -> None:
+    truth = np.zeros((20, 40), np.int8)
+    truth[:, 10] = truth[:, 30] = 100  # two walls; the map saw only the first's side
+    estimate = np.full((20, 40), -1, np.int8)
+    estimate[:, :10] = 0
+    estimate[:, 10] = 100
+    r = compare_grids(grid(estimate.tolist()), grid(truth.tolist()), tolerance=0.1)
+    assert r.occupied_recall == pytest.approx(0.5)
+    assert r.occupied_recall_seen == pytest.approx(1.0)
