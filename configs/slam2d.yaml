@@ -51,6 +51,12 @@ search_turn_rate_deg: 120.0 # matched scan (m/s) and turns as far as this rate (
 search_max_xy: 2.0        # … and at most ± this, m
 search_max_yaw_deg: 45.0  # … and ± this, deg
 search_points: 200        # scan points scored (evenly subsampled)
+search_doubt_inliers: false # true: after a doubted match (it passed the check, but its inlier
+                          # ratio is 0.1 under the recent median), a search's pose replaces it
+                          # only if, on the match's own model, it explains at least as many scan
+                          # points: a search's model ray-cast from elsewhere overlaps fewer
+                          # points, and a higher ratio of fewer points is no better match (in a
+                          # corridor, a pose slid sideways or along the axis wins that way)
 restart_after_s: 2.0      # after this long without a match the track is lost: map anew from the
                           # held pose in a fresh submap, tied to the old ones by an edge that
                           # knows nothing (a loop closure places it); its scans stay unmatched

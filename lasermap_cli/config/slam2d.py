@@ -80,6 +80,11 @@ class Slam2dConfig(StageConfig):
     search_max_xy: float = Field(2.0, gt=0, description="widest half-window, m")
     search_max_yaw_deg: float = Field(45.0, gt=0, le=180, description="widest half-window, deg")
     search_points: int = Field(200, ge=10, description="scan points the search scores")
+    search_doubt_inliers: bool = Field(
+        False,
+        description="after a doubted match, a search's pose replaces it only when it explains "
+        "at least as many scan points (inlier ratio × overlap), not only a higher ratio",
+    )
     # ICP refinement (point-to-line)
     icp_iterations: int = Field(20, ge=1, description="maximum ICP iterations")
     icp_max_distance: float = Field(0.3, gt=0, description="first correspondence gate, m")

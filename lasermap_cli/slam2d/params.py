@@ -38,6 +38,7 @@ class Slam2dParams:
     search_max_xy: float = 2.0
     search_max_yaw_deg: float = 45.0
     search_points: int = 200
+    search_doubt_inliers: bool = False
     icp_iterations: int = 20
     icp_max_distance: float = 0.3
     icp_min_distance: float = 0.05

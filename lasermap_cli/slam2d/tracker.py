@@ -220,6 +220,7 @@ class Tracker:
             confident = consider(self._icp(model, pts, start, pred, sigma))
             if not _good(p, last) and p.ransac == "fallback":  # only a failed match
                 confident = consider(self._icp(model, pts, start, pred, sigma, ransac=True))
+        doubted = best  # the prediction's match: it passed the check, but is doubted
         if p.correlative != "off" and not confident:
             # the smallest window in which the scan matches well: wider only when it does not
             for xy, yaw in self.search_windows(s.t_mid):
@@ -232,6 +233,16 @@ class Tracker:
                     if not _near(trial.pose, found[0], found[1]):
                         # ICP left the search's pose: that pose was no basin of the scan (the
                         # true one lies outside this window); the next window decides
+                        last = last or trial
+                        continue
+                    if (
+                        p.search_doubt_inliers
+                        and doubted is not None
+                        and not _better_on(p, model, pts, trial.pose, doubted)
+                    ):
+                        # on the doubted match's own model, the search's pose explains fewer
+                        # scan points: a higher ratio of fewer overlapping points against
+                        # another model (e.g. slid sideways in a corridor) does not beat it
                         last = last or trial
                         continue
                 if consider(trial):
@@ -578,6 +589,34 @@ def _weakest(res: IcpResult | None) -> float:
     if res is None or not np.all(np.isfinite(res.information)):
         return math.nan
     return weakest_direction(res.information)[0]
+
+
+def _inliers(res: IcpResult) -> float:
+    """The scene points the registration explains: inlier ratio × overlap."""
+    return res.inlier_ratio * res.overlap
+
+
+def _better_on(p: Slam2dParams, model: ModelScan, pts: F64, pose: F64, than: IcpResult) -> bool:
+    """Whether ``pts`` at ``pose`` explain at least as many points of ``model`` (``than``'s
+    model: the same points, the same gates) as ``than`` does."""
+    return _inliers(_evaluate(p, model, pts, pose)) >= _inliers(than)
+
+
+def _evaluate(p: Slam2dParams, model: ModelScan, pts: F64, pose: F64) -> IcpResult:
+    """The match quality of ``pts`` at ``pose`` against ``model`` (no iteration)."""
+    return icp_point_to_line(
+        model,
+        pts,
+        pose,
+        prediction=pose,
+        iterations=0,
+        max_distance=p.icp_max_distance,
+        min_distance=p.icp_min_distance,
+        inlier_distance=p.inlier_distance,
+        huber=p.icp_huber,
+        weak_axis_search=0.0,
+        range_sigma=p.range_sigma,
+    )
 
 
 def _good(p: Slam2dParams, res: IcpResult | None) -> bool:

@@ -129,3 +129,34 @@ def test_a_track_lost_at_the_end_never_recovers() -> None:
     res = run_slam2d(scans[:140] + blind, initial_pose=truth[0])
     assert res.lost_track and not res.unmatched_stretches[-1].recovered
     assert "never recovered after scan 140" in res.verdict
+
+
+def test_a_search_pose_that_explains_fewer_points_does_not_beat_a_doubted_match() -> None:
+    """search_doubt_inliers: both poses are judged on the doubted match's own model; a pose
+    slid 8 cm off the truth explains fewer scan points than the truth does."""
+    from lasermap_cli.slam2d.icp import model_scan
+    from lasermap_cli.slam2d.raycast import raycast
+    from lasermap_cli.slam2d.tracker import _better_on, _evaluate
+
+    p = Slam2dParams(search_doubt_inliers=True)
+    truth = np.array([3.0, 4.0, 0.3])
+    grid, _ = _map_at(truth)
+    r_model = raycast(grid, truth[:2], float(truth[2]), _ANGLES, range_min=0.1, range_max=20.0)
+    model = model_scan(
+        truth[:2], float(truth[2]), float(_ANGLES[0]), float(_ANGLES[1] - _ANGLES[0]), r_model,
+        gradient=grid.gradient,
+    )  # fmt: skip
+    pts, _ = _scan_points(truth, seed=3)
+    at_truth = _evaluate(p, model, pts, truth)
+    assert _better_on(p, model, pts, truth, at_truth)
+    for shift in ([0.08, 0.0, 0.0], [0.0, 0.08, 0.0], [0.0, 0.0, math.radians(3)]):
+        assert not _better_on(p, model, pts, truth + np.array(shift), at_truth)
+
+
+def test_keyframe_log_tracks_with_the_doubt_judged_by_inliers() -> None:
+    t, truth = loop_path(40.0, 1.0, speed=0.6)
+    scans = make_scans(room_walls(), t, truth)
+    res = run_slam2d(scans, Slam2dParams(search_doubt_inliers=True), initial_pose=truth[0])
+    ate = float(np.sqrt(np.mean(np.sum((res.poses[:, :2] - truth[:, :2]) ** 2, axis=1))))
+    assert res.unmatched == 0 and res.verdict == ""
+    assert ate < 0.03
