@@ -230,9 +230,10 @@ def parse_overrides(assignments: list[str] | None) -> dict[str, dict[str, Any]]:
                 f"--set {text!r}: expected SECTION.KEY=VALUE, e.g. gating.max_range=60"
             )
         try:
-            out.setdefault(section, {})[name] = yaml.safe_load(value) if value.strip() else None
-        except yaml.YAMLError as err:
+            parsed = yaml.safe_load(value) if value.strip() else None
+        except (yaml.YAMLError, ValueError, RecursionError) as err:  # e.g. 2020-13-45, [[[…
             raise ConfigError(f"--set {text!r}: the value is not valid YAML") from err
+        out.setdefault(section.strip(), {})[name.strip()] = parsed
     return out
 
 
