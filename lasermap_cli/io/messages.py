@@ -13,6 +13,7 @@ once (the fast path behind `Log.slice_batches`).
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -95,7 +96,16 @@ def frame_name(frame_id: str) -> str:
 
 def decode_laserscan(msg: Any) -> LaserScan:
     """``sensor_msgs/LaserScan`` → `LaserScan` (ranges/intensities as float32 copies); a
-    clockwise scan (negative ``angle_increment``) is turned around (`LaserScan.counter_clockwise`)."""
+    clockwise scan (negative ``angle_increment``) is turned around (`LaserScan.counter_clockwise`).
+    `LogError` when the beam geometry (``angle_min``, ``angle_increment``, ``time_increment``)
+    is not finite: no beam would have a direction or a time."""
+    geometry = (float(msg.angle_min), float(msg.angle_increment), float(msg.time_increment))
+    if not all(math.isfinite(v) for v in geometry):
+        raise LogError(
+            f"LaserScan in frame {frame_name(msg.header.frame_id)!r} at "
+            f"{stamp_seconds(msg.header.stamp):.3f} s: angle_min {geometry[0]:g}, angle_increment "
+            f"{geometry[1]:g}, time_increment {geometry[2]:g} are not a beam geometry"
+        )
     return LaserScan(
         stamp=stamp_seconds(msg.header.stamp),
         frame_id=frame_name(msg.header.frame_id),
@@ -260,7 +270,7 @@ def _layout(
     for name in ("x", "y", "z", intensity_field, time_field, ring_field):
         if name is None or name in dt_names:
             continue
-        _, offset, datatype, count = by_name[name]
+        _, offset, datatype, _count = by_name[name]
         kind = _POINTFIELD_TYPES.get(datatype)
         if kind is None:
             raise LogError(f"PointCloud2 field {name!r} has unknown datatype {datatype}")
@@ -270,10 +280,9 @@ def _layout(
                 f"PointCloud2 field {name!r} (offset {offset}) does not fit point_step {point_step}"
             )
         dt_names.append(name)
-        # count > 1: only the first element is used.
-        dt_formats.append(
-            np.dtype(order + kind) if count <= 1 else np.dtype((order + kind, (count,)))
-        )
+        # count > 1: only the first element is used (read as a scalar at the field's offset,
+        # so a count that does not fit the point, up to 2^32 - 1, is no concern here)
+        dt_formats.append(np.dtype(order + kind))
         dt_offsets.append(offset)
     dtype = np.dtype(
         {"names": dt_names, "formats": dt_formats, "offsets": dt_offsets, "itemsize": point_step}
@@ -340,6 +349,23 @@ def _column(points: NDArray[Any], name: str) -> NDArray[Any]:
     return col[:, 0] if col.ndim > 1 else col
 
 
+def _as_int32(col: NDArray[Any]) -> NDArray[np.int32]:
+    """A ring column as int32: a float ring's non-finite values become -1, values beyond the
+    int32 range are clipped (a plain cast of NaN is undefined and warns)."""
+    if col.dtype.kind == "f":
+        col = np.nan_to_num(col.astype(np.float64), nan=-1.0, posinf=2**31 - 1, neginf=-(2**31))
+        col = np.clip(col, -(2**31), 2**31 - 1)
+    elif col.dtype.itemsize >= 4:
+        col = np.clip(col, -(2**31), 2**31 - 1)
+    return col.astype(np.int32)
+
+
+def _as_float32(col: NDArray[Any]) -> NDArray[np.float32]:
+    """An intensity column as float32 (a float64 beyond the float32 range becomes ±inf)."""
+    with np.errstate(over="ignore"):
+        return col.astype(np.float32)
+
+
 def detect_point_time_format(
     values: NDArray[Any], stamp: float, field: str | None
 ) -> PointTimeFormat:
@@ -404,12 +430,12 @@ def decode_pointcloud2(msg: Any, *, time_format: PointTimeFormat | None = None) 
     else:
         time = np.full(n, stamp, dtype=np.float64)
     intensity = (
-        _column(pts, layout.intensity_field).astype(np.float32)
+        _as_float32(_column(pts, layout.intensity_field))
         if layout.intensity_field
         else np.zeros(n, np.float32)
     )
     ring = (
-        _column(pts, layout.ring_field).astype(np.int32)
+        _as_int32(_column(pts, layout.ring_field))
         if layout.ring_field
         else np.arange(n, dtype=np.int32)
     )
@@ -490,9 +516,9 @@ def decode_pointcloud2_batch(
             else:
                 time[lo:hi] = np.repeat(stamps[i:j], group_counts)
             if layout.intensity_field:
-                intensity[lo:hi] = _column(pts, layout.intensity_field)
+                intensity[lo:hi] = _as_float32(_column(pts, layout.intensity_field))
             if layout.ring_field:
-                ring[lo:hi] = _column(pts, layout.ring_field)
+                ring[lo:hi] = _as_int32(_column(pts, layout.ring_field))
             else:
                 starts = np.repeat(ends[i:j] - group_counts - lo, group_counts)
                 ring[lo:hi] = np.arange(hi - lo, dtype=np.int64) - starts

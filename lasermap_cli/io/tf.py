@@ -8,6 +8,7 @@ walk the tree through the frames' common ancestor, so chains of several edges wo
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -49,6 +50,20 @@ class _Dynamic:
         return self.trajectory
 
 
+def _check_sample(sample: TransformSample) -> None:
+    """`LogError` unless the transform is a finite translation and a rotation (a quaternion of
+    finite, non-zero norm)."""
+    q = np.asarray(sample.rotation_xyzw, dtype=np.float64)
+    t = np.asarray(sample.translation, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        norm = float(np.linalg.norm(q))
+    if not (np.isfinite(t).all() and np.isfinite(q).all() and math.isfinite(norm) and norm > 1e-9):
+        raise LogError(
+            f"tf: the transform {sample.parent!r} → {sample.child!r} at {sample.stamp:.3f} s is "
+            f"not a rigid motion (translation {t.tolist()}, quaternion xyzw {q.tolist()})"
+        )
+
+
 class TransformBuffer:
     """Static and dynamic transforms ``T_parent_child`` of a tf tree."""
 
@@ -63,6 +78,7 @@ class TransformBuffer:
     def add(self, sample: TransformSample) -> None:
         """Add one transform; a child re-parented to a different frame is ignored with a warning."""
         parent, child = sample.parent, sample.child
+        _check_sample(sample)
         known = self._parent.get(child)
         if known is not None and known != parent:
             logger.warning(
