@@ -12,7 +12,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from lasermap_cli.errors import ConfigError
 
-__all__ = ["StageConfig", "load_config", "load_yaml_with_lines", "params_from"]
+__all__ = ["StageConfig", "load_config", "load_yaml_with_lines", "params_from", "quoted"]
 
 ConfigT = TypeVar("ConfigT", bound="StageConfig")
 ModelT = TypeVar("ModelT", bound=BaseModel)
@@ -68,6 +68,20 @@ def _lines(node: yaml.Node, prefix: tuple[str, ...], out: dict[tuple[str, ...], 
             _lines(value_node, key, out)
 
 
+def _yaml_problem(err: yaml.YAMLError, text: str) -> str:
+    """``:LINE: not valid YAML (problem)`` on one line, for any error PyYAML raises."""
+    if isinstance(err, yaml.reader.ReaderError):  # a character YAML does not allow
+        char = (
+            err.character if isinstance(err.character, int) else ord(str(err.character)[:1] or "?")
+        )
+        line = text.count("\n", 0, err.position) + 1
+        return f":{line}: not valid YAML (character #x{char:04x} is not allowed)"
+    mark = getattr(err, "problem_mark", None)
+    where = f":{mark.line + 1}" if mark is not None else ""
+    problem = " ".join(str(getattr(err, "problem", None) or err).split())
+    return f"{where}: not valid YAML ({problem})"
+
+
 def load_yaml_with_lines(
     path: str | os.PathLike[str], *, what: str = "configuration file"
 ) -> tuple[dict[str, Any], dict[tuple[str, ...], int]]:
@@ -75,22 +89,51 @@ def load_yaml_with_lines(
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{what} not found: {path}")
-    text = path.read_text()
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise ConfigError(
+            f"{path}: not a text file (byte {err.start} is not UTF-8: {err.reason})"
+        ) from err
+    except OSError as err:
+        raise ConfigError(f"cannot read {what} {path}: {err.strerror or err}") from err
+    lines: dict[tuple[str, ...], int] = {}
     try:
         data = yaml.safe_load(text) or {}
         root = yaml.compose(text)
+        if root is not None:
+            _lines(root, (), lines)
+        if isinstance(data, dict):
+            _names_only(data, (), path, lines)
     except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f":{mark.line + 1}" if mark is not None else ""
-        raise ConfigError(
-            f"{path}{where}: not valid YAML ({getattr(err, 'problem', err)})"
-        ) from err
+        raise ConfigError(f"{path}{_yaml_problem(err, text)}") from err
+    except ValueError as err:  # a well-formed scalar PyYAML cannot build: 2024-13-45 as a date
+        raise ConfigError(f"{path}: not valid YAML ({err})") from err
+    except RecursionError as err:
+        raise ConfigError(f"{path}: not valid YAML (nested too deeply)") from err
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping of parameters, found {type(data).__name__}")
-    lines: dict[tuple[str, ...], int] = {}
-    if root is not None:
-        _lines(root, (), lines)
     return data, lines
+
+
+def _names_only(
+    value: Any, prefix: tuple[str, ...], path: Path, lines: dict[tuple[str, ...], int]
+) -> None:
+    """`ConfigError` at the first mapping key that is not a string: every key of a lasermap
+    file (parameter, stage, sensor role) is a name."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            where = (*prefix, str(key))
+            if not isinstance(key, str):
+                line = lines.get(where)
+                inside = f" in '{'.'.join(prefix)}'" if prefix else ""
+                raise ConfigError(
+                    f"{path}{f':{line}' if line else ''}: key {key!r}{inside} is not a name"
+                )
+            _names_only(item, where, path, lines)
+    elif isinstance(value, list):
+        for item in value:
+            _names_only(item, prefix, path, lines)
 
 
 def _fields_at(model: type[BaseModel], loc: tuple[str, ...]) -> list[str]:
@@ -102,6 +145,12 @@ def _fields_at(model: type[BaseModel], loc: tuple[str, ...]) -> list[str]:
         else:
             break
     return list(model.model_fields)
+
+
+def quoted(name: str) -> str:
+    """``'name'`` for a message; a name with line breaks or other unprintable characters is
+    shown escaped (``'a\\nb'``), so that the message stays one line."""
+    return f"'{name}'" if name.isprintable() else repr(name)
 
 
 def validate(
@@ -125,9 +174,10 @@ def validate(
         where = f"{source}:{line}" if line else source
         if first["type"] == "extra_forbidden":
             known = ", ".join(sorted(_fields_at(model, loc[:-1])))
-            message = f"unknown {noun} '{key}' (known: {known})"
+            message = f"unknown {noun} {quoted(key)} (known: {known})"
         else:
-            message = f"'{key}': {first['msg'].removeprefix('Value error, ')}"
+            problem = " ".join(first["msg"].removeprefix("Value error, ").split())
+            message = f"{quoted(key)}: {problem}"
         raise ConfigError(f"{where}: {message}") from err
 
 

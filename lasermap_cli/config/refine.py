@@ -111,7 +111,7 @@ class RefineConfig(StageConfig):
             return value
         try:
             hz = float(value)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise ValueError("expected steps per second (a number), auto or null") from None
         if not 0.0 < hz <= 5.0:
             raise ValueError(f"{hz:g} steps per second is outside (0, 5]")

@@ -211,7 +211,7 @@ def _three_numbers(value: Any) -> Any:
             raise ValueError(f"expected three numbers, got {len(value)}: {list(value)!r}")
         try:
             numbers = tuple(float(v) for v in value)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise ValueError(f"expected three numbers, got {list(value)!r}") from None
         if not all(math.isfinite(v) for v in numbers):
             raise ValueError(f"expected three finite numbers, got {list(value)!r}")
@@ -265,7 +265,7 @@ class ActuatedEntry(SensorEntry):
     def mount(self) -> SensorMount:
         axis = self.joint_axis
         if axis is not None:
-            norm = math.sqrt(sum(v * v for v in axis))
+            norm = math.hypot(*axis)  # no overflow for components beyond 1e154
             if norm < 1e-9:
                 raise ConfigError("joint_axis must not be zero")
             axis = (axis[0] / norm, axis[1] / norm, axis[2] / norm)
@@ -299,7 +299,7 @@ def rig_from_dict(
 ) -> Rig:
     """Validate a parsed rig document; the first problem is a `ConfigError` naming the key
     (and its line when ``lines`` has it)."""
-    from lasermap_cli.config.base import validate
+    from lasermap_cli.config.base import quoted, validate
 
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: a rig file is a mapping with 'base_frame' and 'sensors'")
@@ -310,7 +310,7 @@ def rig_from_dict(
         if role not in SENSOR_ROLES:
             line = (lines or {}).get(where)
             raise ConfigError(
-                f"{source}{f':{line}' if line else ''}: unknown sensor role '{role}' "
+                f"{source}{f':{line}' if line else ''}: unknown sensor role {quoted(str(role))} "
                 f"(known: {', '.join(SENSOR_ROLES)})"
             )
         model: type[SensorEntry] = ActuatedEntry if role == "actuated" else SensorEntry
