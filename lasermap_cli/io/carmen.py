@@ -43,6 +43,7 @@ import gzip
 import logging
 import math
 import os
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -131,6 +132,28 @@ class _Reading:
     odometry: F64 | None  # the odometry the message carries (odom_*, robot pose)
 
 
+# what reading a damaged (gzip) text file raises; zlib.error: corrupt deflate data
+_UNREADABLE = (OSError, EOFError, UnicodeDecodeError, gzip.BadGzipFile, zlib.error)
+# |stamp| limit (s): a time in int64 nanoseconds, as the logs' receive times are kept
+_TIME_LIMIT_S = 9.2e9
+
+
+def _time(word: str) -> float:
+    """A timestamp field: a finite number of seconds that int64 nanoseconds can hold."""
+    t = float(word)
+    if not abs(t) < _TIME_LIMIT_S:
+        raise ValueError(f"timestamp {word} is not a time in seconds")
+    return t
+
+
+def _reason(err: BaseException) -> str:
+    if isinstance(err, UnicodeDecodeError):
+        return f"not a text file (byte {err.start} is not UTF-8)"
+    if isinstance(err, (zlib.error, EOFError, gzip.BadGzipFile)):
+        return f"damaged gzip data ({err or type(err).__name__})"
+    return str(getattr(err, "strerror", None) or err)
+
+
 def is_carmen(path: str | os.PathLike[str]) -> bool:
     """Whether ``path`` is a file with a CARMEN log's name whose first message line starts with
     a CARMEN keyword."""
@@ -143,7 +166,7 @@ def is_carmen(path: str | os.PathLike[str]) -> bool:
             if not words or words[0].startswith("#"):
                 continue
             return words[0] in _KEYWORDS
-    except (OSError, EOFError, UnicodeDecodeError, gzip.BadGzipFile):
+    except _UNREADABLE:
         return False
     return False
 
@@ -172,16 +195,16 @@ def read_carmen(path: str | os.PathLike[str]) -> CarmenLog:
                     readings.append(_laser_reading(kind, words))
                 elif kind == "ODOM":
                     odom.append(
-                        (float(words[-3]), float(words[-1]), np.array(words[1:4], np.float64))
+                        (_time(words[-3]), _time(words[-1]), np.array(words[1:4], np.float64))
                     )
                 elif kind == "PARAM" and len(words) >= 3:
                     params[words[1]] = words[2]
                 else:
                     ignored[kind] = ignored.get(kind, 0) + 1
-            except (ValueError, IndexError) as err:
+            except (ValueError, IndexError, OverflowError) as err:
                 raise LogError(f"{p}:{number}: malformed {kind} line ({err})") from err
-    except (OSError, EOFError, UnicodeDecodeError, gzip.BadGzipFile) as err:
-        raise LogError(f"cannot read {p}: {err}") from err
+    except _UNREADABLE as err:
+        raise LogError(f"cannot read {p}: {_reason(err)}") from err
     lasers, repaired = _lasers(readings, params)
     if not lasers:
         raise LogError(f"{p}: a CARMEN log without laser messages (FLASER, ROBOTLASER1, …)")
@@ -201,7 +224,7 @@ def read_carmen(path: str | os.PathLike[str]) -> CarmenLog:
 
 def _laser_reading(kind: str, w: list[str]) -> _Reading:
     laser = _LASERS[kind][0]
-    stamp, receive = float(w[-3]), float(w[-1])
+    stamp, receive = _time(w[-3]), _time(w[-1])
     if kind in ("FLASER", "RLASER"):
         n = int(w[1])
         ranges = np.array(w[2 : 2 + n], np.float64)
@@ -240,8 +263,10 @@ def _laser_reading(kind: str, w: list[str]) -> _Reading:
         if len(values) != 6:
             raise ValueError("laser and robot pose missing")
         pose, odometry = values[:3], values[3:]
-    if resolution <= 0:
-        raise ValueError(f"angular resolution {resolution} is not positive")
+    if not (0 < resolution <= 2 * math.pi and abs(start) <= 4 * math.pi):
+        raise ValueError(
+            f"start angle {start} and angular resolution {resolution} (rad) are not a beam geometry"
+        )
     return _Reading(
         laser,
         kind,
@@ -260,9 +285,9 @@ def _laser_reading(kind: str, w: list[str]) -> _Reading:
 def _flaser_geometry(n: int, laser: int, params: dict[str, str]) -> tuple[float, float]:
     """(angle_min, angle_increment) in rad of a FLASER/RLASER scan of ``n`` readings."""
     side = "front" if laser == 1 else "rear"
-    fov = float(params.get(f"laser_{side}_laser_fov", 180.0))
+    fov = _param(params, f"laser_{side}_laser_fov", 180.0)
     if f"laser_{side}_laser_resolution" in params:
-        step = float(params[f"laser_{side}_laser_resolution"])
+        step = _param(params, f"laser_{side}_laser_resolution", 1.0)
     elif n in (180, 181):
         step = 1.0
     elif n in (360, 361):
@@ -270,6 +295,18 @@ def _flaser_geometry(n: int, laser: int, params: dict[str, str]) -> tuple[float,
     else:
         step = fov / max(n - 1, 1)
     return math.radians(-fov / 2.0), math.radians(step)
+
+
+def _param(params: dict[str, str], name: str, default: float) -> float:
+    """A PARAM line's value in degrees (`LogError` unless a finite number)."""
+    text = params.get(name)
+    try:
+        value = default if text is None else float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise LogError(f"PARAM {name} {text}: not a number of degrees")
+    return value
 
 
 def _no_return_value(ranges: F64, stated: float) -> float:
@@ -344,7 +381,8 @@ def _scan(
         angle_min, increment = _flaser_geometry(n, r.laser, params)
     else:
         angle_min, increment = r.angle_min, r.angle_increment
-    ranges = r.ranges.astype(np.float32)
+    with np.errstate(over="ignore"):  # a reading beyond float32 becomes +inf (no return)
+        ranges = r.ranges.astype(np.float32)
     if math.isfinite(no_return):
         ranges[r.ranges >= no_return - 1e-6] = np.inf
     return LaserScan(

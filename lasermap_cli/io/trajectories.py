@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -21,9 +22,12 @@ def read_tum(path: str | os.PathLike[str]) -> Trajectory:
     if not path.is_file():
         raise InputError(f"trajectory file not found: {path}")
     try:
-        data = np.loadtxt(path, comments="#", dtype=np.float64, ndmin=2)
-    except ValueError as err:
-        raise InputError(f"{path} is not a TUM trajectory (t x y z qx qy qz qw): {err}") from err
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "input contained no data": see below
+            data = np.loadtxt(path, comments="#", dtype=np.float64, ndmin=2, encoding="utf-8")
+    except (ValueError, UnicodeDecodeError) as err:
+        detail = " ".join(str(err).split())
+        raise InputError(f"{path} is not a TUM trajectory (t x y z qx qy qz qw): {detail}") from err
     if data.size == 0:
         raise InputError(f"{path} holds no poses")
     if data.shape[1] != 8:
@@ -31,13 +35,17 @@ def read_tum(path: str | os.PathLike[str]) -> Trajectory:
             f"{path} is not a TUM trajectory: expected 8 columns, found {data.shape[1]}"
         )
     quat = data[:, 4:8]
-    norms = np.linalg.norm(quat, axis=1)
+    with np.errstate(over="ignore"):  # components beyond 1e154: an infinite norm, refused
+        norms = np.linalg.norm(quat, axis=1)
     if np.any(~np.isfinite(norms)) or np.any(norms < 1e-9):
         raise InputError(f"{path} has invalid quaternions")
     order = np.argsort(data[:, 0], kind="stable")
     if np.any(order != np.arange(len(order))):
         raise InputError(f"{path}: timestamps are not sorted")
-    return Trajectory(data[:, 0], Rotation.from_quat(quat / norms[:, None]), data[:, 1:4])
+    try:
+        return Trajectory(data[:, 0], Rotation.from_quat(quat / norms[:, None]), data[:, 1:4])
+    except InputError as err:  # NaN or repeated times: name the file
+        raise InputError(f"{path}: {err}") from err
 
 
 def write_tum(path: str | os.PathLike[str], trajectory: Trajectory) -> Path:
