@@ -355,7 +355,7 @@ def _as_int32(col: NDArray[Any]) -> NDArray[np.int32]:
     if col.dtype.kind == "f":
         col = np.nan_to_num(col.astype(np.float64), nan=-1.0, posinf=2**31 - 1, neginf=-(2**31))
         col = np.clip(col, -(2**31), 2**31 - 1)
-    elif col.dtype.itemsize >= 4:
+    elif col.dtype != np.int32 and col.dtype.itemsize >= 4:  # uint32, (u)int64
         col = np.clip(col, -(2**31), 2**31 - 1)
     return col.astype(np.int32)
 
@@ -516,7 +516,8 @@ def decode_pointcloud2_batch(
             else:
                 time[lo:hi] = np.repeat(stamps[i:j], group_counts)
             if layout.intensity_field:
-                intensity[lo:hi] = _as_float32(_column(pts, layout.intensity_field))
+                with np.errstate(over="ignore"):  # beyond float32: ±inf, as `_as_float32`
+                    intensity[lo:hi] = _column(pts, layout.intensity_field)
             if layout.ring_field:
                 ring[lo:hi] = _as_int32(_column(pts, layout.ring_field))
             else:
