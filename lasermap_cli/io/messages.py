@@ -284,9 +284,17 @@ def _layout(
         # so a count that does not fit the point, up to 2^32 - 1, is no concern here)
         dt_formats.append(np.dtype(order + kind))
         dt_offsets.append(offset)
-    dtype = np.dtype(
-        {"names": dt_names, "formats": dt_formats, "offsets": dt_offsets, "itemsize": point_step}
-    )
+    try:
+        dtype = np.dtype(
+            {
+                "names": dt_names,
+                "formats": dt_formats,
+                "offsets": dt_offsets,
+                "itemsize": point_step,
+            }
+        )
+    except ValueError as err:  # NumPy's limits, e.g. a point_step of 2^31 or more
+        raise LogError(f"PointCloud2 point_step {point_step} cannot be read ({err})") from err
     return CloudLayout(dtype, time_field, intensity_field, ring_field, names)
 
 

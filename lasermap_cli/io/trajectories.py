@@ -24,7 +24,7 @@ def read_tum(path: str | os.PathLike[str]) -> Trajectory:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # "input contained no data": see below
-            data = np.loadtxt(path, comments="#", dtype=np.float64, ndmin=2, encoding="utf-8")
+            data = np.loadtxt(path, comments="#", dtype=np.float64, ndmin=2)
     except (ValueError, UnicodeDecodeError) as err:
         detail = " ".join(str(err).split())
         raise InputError(f"{path} is not a TUM trajectory (t x y z qx qy qz qw): {detail}") from err

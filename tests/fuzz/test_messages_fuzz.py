@@ -653,6 +653,24 @@ def test_pointfield_count_beyond_the_point_reads_the_first_element() -> None:
     np.testing.assert_array_equal(piece.xyz, [[1.0, 2.0, 3.0]])
 
 
+def test_point_step_beyond_a_c_int_is_a_log_error() -> None:
+    # found by the release run (LASERMAP_FUZZ_SCALE=10); before: ValueError "integer won't
+    # fit into a C int" from NumPy's structured dtype
+    fields = [("x", 0, 1, 0), ("y", 0, 1, 0), ("z", 0, 1, 0)]
+    msg = _cloud_message(
+        TS2,
+        fields,
+        point_step=2**31,
+        width=0,
+        height=0,
+        row_step=0,
+        data=np.zeros(0),
+        bigendian=False,
+    )
+    with pytest.raises(LogError, match="point_step 2147483648 cannot be read"):
+        decode_pointcloud2(msg)
+
+
 def test_float_ring_of_nan_is_minus_one_without_a_warning() -> None:
     # before: RuntimeWarning "invalid value encountered in cast" on stderr
     arr = np.array([(1.0, 2.0, 3.0, np.nan), (1.0, 2.0, 3.0, 7.0)], dtype="<f4,<f4,<f4,<f4")
