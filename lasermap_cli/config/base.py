@@ -117,10 +117,21 @@ def load_yaml_with_lines(
 
 
 def _names_only(
-    value: Any, prefix: tuple[str, ...], path: Path, lines: dict[tuple[str, ...], int]
+    value: Any,
+    prefix: tuple[str, ...],
+    path: Path,
+    lines: dict[tuple[str, ...], int],
+    seen: set[int] | None = None,
 ) -> None:
     """`ConfigError` at the first mapping key that is not a string: every key of a lasermap
-    file (parameter, stage, sensor role) is a name."""
+    file (parameter, stage, sensor role) is a name. A node that YAML aliases share is visited
+    once (``seen``), so nested aliases cost no more than the text that wrote them."""
+    if not isinstance(value, (dict, list)):
+        return
+    seen = set() if seen is None else seen
+    if id(value) in seen:
+        return
+    seen.add(id(value))
     if isinstance(value, dict):
         for key, item in value.items():
             where = (*prefix, str(key))
@@ -130,10 +141,10 @@ def _names_only(
                 raise ConfigError(
                     f"{path}{f':{line}' if line else ''}: key {key!r}{inside} is not a name"
                 )
-            _names_only(item, where, path, lines)
-    elif isinstance(value, list):
+            _names_only(item, where, path, lines, seen)
+    else:
         for item in value:
-            _names_only(item, prefix, path, lines)
+            _names_only(item, prefix, path, lines, seen)
 
 
 def _fields_at(model: type[BaseModel], loc: tuple[str, ...]) -> list[str]:

@@ -423,3 +423,13 @@ def test_yaml_control_character_is_one_line(folder: Path) -> None:
         ConfigError, match=r"control.yaml:2: not valid YAML \(character #x0008 is not allowed\)$"
     ):
         load_config(Slam2dConfig, path)
+
+
+def test_nested_aliases_are_walked_once(folder: Path) -> None:
+    # ten levels of ten aliases each: 10^11 leaves if every alias were followed anew
+    lines = ["a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]"]
+    lines += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]" for i in range(1, 11)]
+    lines.append("sensors: {profiler: {frame: p, topic: *a10}}")
+    path = _write(folder, "\n".join(lines) + "\n", name="aliases.yaml")
+    with pytest.raises(ConfigError, match="unknown key 'a0'"):
+        read_rig(path)
