@@ -276,13 +276,6 @@ def test_the_corpus_starts_from_good_logs_and_breaks_them(
     assert code == 2 and err.startswith("lasermap: error: "), err
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 23 item 2: a profiler stamp made out of order by a flipped bit reaches the "
-    "trajectory; slam2d exits 4 with 'trajectory times are not strictly increasing' (blaming "
-    "its own trajectory) instead of sorting/dropping the scans or a log error; the fix belongs "
-    "in stages/ or slam2d/",
-)
 @pytest.mark.parametrize("broken", [("mcap", "flip-data-heavily", 0)], indirect=True, ids=["mcap"])
 def test_slam2d_on_stamps_out_of_order_does_not_blame_its_trajectory(
     broken: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]

@@ -10,7 +10,6 @@ flipped, cut or inserted, and random bytes.
 from __future__ import annotations
 
 import math
-import re
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -302,9 +301,6 @@ def _pipeline_documents(draw: st.DrawFn) -> Any:
     return doc
 
 
-_INVALID_DATE = re.compile(r"^\s*\d{4}-\d\d?-\d\d?")
-
-
 def _assignments() -> st.SearchStrategy[list[str]]:
     value = st.one_of(
         st.sampled_from(TRICKY_SCALARS), st.text(max_size=8), NUMBERS.map(str), VALUES.map(_flow)
@@ -315,13 +311,11 @@ def _assignments() -> st.SearchStrategy[list[str]]:
         ),
         st.text(max_size=10),
     )
-    # values PyYAML reads as an impossible date fail inside pipeline.py (see the xfail below)
+    dates = st.sampled_from(["2024-13-45", "1999-02-30", "2024-1-1"])  # PyYAML: ValueError
     return st.lists(
-        st.tuples(
-            key,
-            st.sampled_from(["=", "", "==", " = "]),
-            value.filter(lambda v: not _INVALID_DATE.match(v)),
-        ).map("".join),
+        st.tuples(key, st.sampled_from(["=", "", "==", " = "]), st.one_of(value, dates)).map(
+            "".join
+        ),
         max_size=3,
     )
 
@@ -349,23 +343,11 @@ def test_load_pipeline_gives_a_pipeline_or_config_error(
     assert isinstance(out, ConfigError) or out.stages
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="pipeline.parse_overrides calls yaml.safe_load and catches only YAMLError: PyYAML "
-    "raises ValueError for a well-formed but impossible date (fix belongs in pipeline.py)",
-)
 def test_parse_overrides_impossible_date_is_a_config_error() -> None:
     with pytest.raises(ConfigError):
         parse_overrides(["slam2d.cell_size=2024-13-45"])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=RecursionError,
-    reason="pipeline.parse_overrides: a value nested beyond Python's recursion limit raises "
-    "RecursionError from PyYAML (fix belongs in pipeline.py)",
-)
 def test_parse_overrides_deep_nesting_is_a_config_error() -> None:
     with pytest.raises(ConfigError):
         parse_overrides(["slam2d.cell_size=" + "[" * 5000 + "]" * 5000])
