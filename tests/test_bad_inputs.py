@@ -247,3 +247,19 @@ def test_a_lost_track_fails_unless_partial_runs_are_allowed(tmp_path: Path, caps
     assert not (tmp_path / "a" / "trajectory_2d.tum").exists()
     code, err = _main(["slam2d", str(log), "-o", str(tmp_path / "b"), "--allow-partial"], capsys)
     assert code == 0 and "lost track" in err and (tmp_path / "b" / "trajectory_2d.tum").is_file()
+
+
+def test_the_profilers_time_offset_in_a_rig_reaches_slam2d(tmp_path: Path, capsys: Any) -> None:
+    """Issue 23 item 4: the profiler's ``time_offset`` from a rig file moves its scans' times
+    (it was ignored; only the scanner's was applied)."""
+    from lasermap_cli.io.trajectories import read_tum
+
+    log = _scan_log(tmp_path / "log")
+    rig = tmp_path / "rig.yaml"
+    rig.write_text("sensors:\n  profiler:\n    frame: profiler\n    time_offset: 0.25\n")
+    assert _main(["slam2d", str(log), "-o", str(tmp_path / "a")], capsys)[0] == 0
+    assert _main(["slam2d", str(log), "-o", str(tmp_path / "b"), "--rig", str(rig)], capsys)[0] == 0
+    a = read_tum(tmp_path / "a" / "trajectory_2d.tum")
+    b = read_tum(tmp_path / "b" / "trajectory_2d.tum")
+    np.testing.assert_allclose(b.times - a.times, 0.25, atol=1e-6)
+    np.testing.assert_allclose(b.translations, a.translations, atol=1e-6)
