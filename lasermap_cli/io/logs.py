@@ -441,19 +441,9 @@ class _CarmenBackend(_Backend):
         )
         return self.types["std_msgs/msg/Header"](stamp=time, frame_id=frame)
 
-    def _scan_message(self, scan: Any) -> Any:
-        n = len(scan.ranges)
+    def _scan_message(self, scan: Any) -> Any:  # a LaserScan record
         return self.types[LASER_SCAN](
-            header=self._header(scan.stamp, scan.frame_id),
-            angle_min=scan.angle_min,
-            angle_max=scan.angle_min + scan.angle_increment * (n - 1),
-            angle_increment=scan.angle_increment,
-            time_increment=scan.time_increment,
-            scan_time=scan.scan_time,
-            range_min=scan.range_min,
-            range_max=scan.range_max,
-            ranges=scan.ranges,
-            intensities=scan.intensities,
+            header=self._header(scan.stamp, scan.frame_id), **scan.message_fields()
         )
 
     def _odometry_message(self, o: Any) -> Any:

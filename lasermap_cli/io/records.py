@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +42,21 @@ class LaserScan:
     range_max: float
     ranges: NDArray[np.float32]
     intensities: NDArray[np.float32] = field(default_factory=lambda: np.zeros(0, np.float32))
+
+    def message_fields(self) -> dict[str, Any]:
+        """The ``sensor_msgs/LaserScan`` fields besides the header (for writing it back)."""
+        n = len(self.ranges)
+        return {
+            "angle_min": self.angle_min,
+            "angle_max": self.angle_min + self.angle_increment * (n - 1),
+            "angle_increment": self.angle_increment,
+            "time_increment": self.time_increment,
+            "scan_time": self.scan_time,
+            "range_min": self.range_min,
+            "range_max": self.range_max,
+            "ranges": np.asarray(self.ranges, dtype=np.float32),
+            "intensities": np.asarray(self.intensities, dtype=np.float32),
+        }
 
     def counter_clockwise(self) -> LaserScan:
         """This scan with its beams in the order of increasing angle: a clockwise scan

@@ -113,18 +113,8 @@ class _Messages:
         return float(header.stamp.sec) + 1e-9 * float(header.stamp.nanosec)
 
     def laser_scan(self, scan: LaserScan) -> Any:
-        n = len(scan.ranges)
         return self.LaserScan(
-            header=self.header(scan.stamp, scan.frame_id),
-            angle_min=scan.angle_min,
-            angle_max=scan.angle_min + scan.angle_increment * (n - 1),
-            angle_increment=scan.angle_increment,
-            time_increment=scan.time_increment,
-            scan_time=scan.scan_time,
-            range_min=scan.range_min,
-            range_max=scan.range_max,
-            ranges=np.asarray(scan.ranges, dtype=np.float32),
-            intensities=np.asarray(scan.intensities, dtype=np.float32),
+            header=self.header(scan.stamp, scan.frame_id), **scan.message_fields()
         )
 
     def point_cloud(self, cloud: PointSlice) -> Any:
