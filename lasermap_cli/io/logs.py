@@ -830,9 +830,8 @@ def detect_topics(
             frames[topic] = _first_frame(log, topic)
         return frames[topic]
 
-    def static(topic: str) -> bool:  # linked to the base, and by static edges only
-        f = frame(topic)
-        return tf.can_transform(BASE_FRAME, f) and tf.is_static_frame(f, BASE_FRAME)
+    def static(topic: str) -> bool:  # below the base, by static edges only
+        return tf.is_static_frame(frame(topic), BASE_FRAME)
 
     def listed(topics: Sequence[str]) -> str:
         return ", ".join(f"{t} [frame {frame(t) or '?'}]" for t in topics) or "none"

@@ -155,12 +155,15 @@ class TransformBuffer:
         return all(e in self._static for e in up + down)
 
     def is_static_frame(self, frame: str, relative_to: str | None = None) -> bool:
-        """True when ``frame`` is in the tree and every edge from it up to ``relative_to``
-        (when that is an ancestor, else up to the root) is static."""
+        """True when ``frame`` is in the tree and every edge from it up to ``relative_to`` is
+        static (False when ``relative_to`` is not above it: a broken chain is not static), or,
+        without ``relative_to``, every edge up to the root."""
         if frame not in self.frames:
             return False
         chain = self._ancestors(frame)
-        if relative_to is not None and relative_to in chain:
+        if relative_to is not None:
+            if relative_to not in chain:
+                return False
             chain = chain[: chain.index(relative_to) + 1]
         return all((chain[i + 1], chain[i]) in self._static for i in range(len(chain) - 1))
 

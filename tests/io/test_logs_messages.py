@@ -281,6 +281,7 @@ def test_transform_buffer_chains_and_interpolation() -> None:
     np.testing.assert_allclose(many[1], T @ T_base_scanner, atol=1e-12)
     assert buf.is_static_frame("scanner", "base_link")
     assert not buf.is_static_frame("scanner") and not buf.is_static_frame("base_link")
+    assert not buf.is_static_frame("base_link", "scanner")  # not above it: no static chain
     assert [s.child for s in buf.static_transforms()] == ["profiler", "scanner_mount", "scanner"]
     with pytest.raises(LogError, match=r"unknown frame 'camera' \(known frames: base_link, odom"):
         buf.lookup("camera", "base_link")
