@@ -34,11 +34,10 @@ from lasermap_cli.errors import StageError
 from lasermap_cli.geometry.gating import Gating, gate_mask
 from lasermap_cli.geometry.se3 import rotate_about_axis
 from lasermap_cli.geometry.trajectory import Trajectory
-from lasermap_cli.io.records import LaserScan, PointSlice
+from lasermap_cli.io.records import PointSlice
 from lasermap_cli.io.sensors import JointMotion, JointTrack, ResolvedScanner
 
 __all__ = [
-    "ActuatedMount",
     "Gating",
     "JointTrack",
     "PoseGrid",
@@ -46,8 +45,6 @@ __all__ = [
     "gate_mask",
     "rotate_about_axis",
     "to_mount_frame",
-    "unwind_actuated_points",
-    "unwind_actuated_scans",
     "unwind_points",
     "unwind_slices",
 ]
@@ -400,145 +397,3 @@ def to_mount_frame(
         out[a : a + block] = np.einsum("nij,nj->ni", M[:, :3, :3], p_moving[a : a + block])
         out[a : a + block] += M[:, :3, 3]
     return out, inside
-
-
-@dataclass(frozen=True)
-class ActuatedMount:
-    """Geometry of an actuated (nodding/rotating) 2D lidar.
-
-    ``T_base_tiltbase``: the fixed part of the actuator in the base frame; ``axis``: unit
-    rotation axis in the tiltbase frame; ``T_axis_laser``: the scan plane's mounting on the
-    rotating part (the laser frame in the rotating axis frame, at joint angle 0).
-    """
-
-    T_base_tiltbase: F64
-    axis: tuple[float, float, float]
-    T_axis_laser: F64
-    angle_offset: float = 0.0
-
-
-def unwind_actuated_points(
-    xyz_laser: F64,
-    times: F64,
-    slice_index: NDArray[np.int64],
-    trajectory: Trajectory | PoseGrid,
-    mount: ActuatedMount,
-    joint: JointTrack,
-    *,
-    intensity: NDArray[np.float32] | None = None,
-    beam_index: NDArray[np.int32] | None = None,
-    gating: Gating | None = None,
-    time_offset: float = 0.0,
-    grid_dt: float = 0.002,
-    stats: UnwindStats | None = None,
-) -> Cloud:
-    """``x = T_map_base(t) · T_base_tiltbase · Rot_axis(angle(t)) · T_axis_laser · p``.
-
-    ``trajectory`` may be a `PoseGrid` composed with ``mount.T_base_tiltbase``. Points whose
-    time falls outside the trajectory or the joint track are dropped and counted.
-    """
-    grid = _as_grid(
-        trajectory,
-        None if isinstance(trajectory, PoseGrid) else mount.T_base_tiltbase,
-        grid_dt,
-    )
-    xyz_laser = np.asarray(xyz_laser, dtype=np.float64)
-    t = np.asarray(times, dtype=np.float64) + np.float64(time_offset)
-    in_joint = (t >= joint.start) & (t <= joint.end)
-    # points with no joint angle are "outside the trajectory" for the counts
-    t_gate = np.where(in_joint, t, -np.inf)
-    T = mount.T_axis_laser
-    p_axis = xyz_laser @ T[:3, :3].T + T[:3, 3]
-    angles = joint.at(t) + mount.angle_offset
-    p_tiltbase = rotate_about_axis(p_axis, np.asarray(mount.axis), angles)
-    if gating is not None:
-        keep, dropped_range, dropped_blind = gate_mask(xyz_laser, gating)
-        if stats is not None:
-            stats.dropped_range += dropped_range
-            stats.dropped_blind_sector += dropped_blind
-        idx = np.flatnonzero(keep)
-    else:
-        idx = np.arange(len(t))
-    if stats is not None:
-        # unwind_points counts the gated subset as its input; add the gated-out points here
-        stats.points_in += len(t) - len(idx)
-    return unwind_points(
-        p_tiltbase[idx],
-        t_gate[idx],
-        np.asarray(slice_index)[idx],
-        grid,
-        None,
-        intensity=None if intensity is None else np.asarray(intensity)[idx],
-        beam_index=None if beam_index is None else np.asarray(beam_index)[idx],
-        stats=stats,
-    )
-
-
-def unwind_actuated_scans(
-    scans: Iterable[LaserScan],
-    trajectory: Trajectory | PoseGrid,
-    mount: ActuatedMount,
-    joint: JointTrack,
-    *,
-    gating: Gating | None = None,
-    time_offset: float = 0.0,
-    batch_points: int = 1_000_000,
-    grid_dt: float = 0.002,
-    stats: UnwindStats | None = None,
-    progress: ProgressCallback | None = None,
-) -> Iterator[Cloud]:
-    """Stream actuated-lidar `LaserScan`s (valid returns, per-beam times) into map clouds."""
-    grid = _as_grid(
-        trajectory,
-        None if isinstance(trajectory, PoseGrid) else mount.T_base_tiltbase,
-        grid_dt,
-    )
-    parts: list[tuple[F64, F64, NDArray[np.float32], NDArray[np.int32], int]] = []
-    pending = 0
-
-    def flush() -> Cloud:
-        nonlocal pending
-        xyz = np.concatenate([p[0] for p in parts])
-        times = np.concatenate([p[1] for p in parts])
-        intensity = np.concatenate([p[2] for p in parts])
-        beams = np.concatenate([p[3] for p in parts])
-        slice_index = np.concatenate([np.full(len(p[0]), p[4], dtype=np.int64) for p in parts])
-        done = len(parts)
-        parts.clear()
-        pending = 0
-        cloud = unwind_actuated_points(
-            xyz,
-            times,
-            slice_index,
-            grid,
-            mount,
-            joint,
-            intensity=intensity,
-            beam_index=beams,
-            gating=gating,
-            time_offset=time_offset,
-            stats=stats,
-        )
-        if stats is not None:
-            stats.slices += done
-        if progress is not None:
-            progress(done)
-        return cloud
-
-    for index, scan in enumerate(scans):
-        ok = scan.valid
-        beams = np.flatnonzero(ok).astype(np.int32)
-        a = scan.angles[ok]
-        r = scan.ranges[ok].astype(np.float64)
-        xyz = np.column_stack([r * np.cos(a), r * np.sin(a), np.zeros(len(r))])
-        times = scan.beam_times[ok]
-        if len(scan.intensities) == len(scan.ranges):
-            inten = scan.intensities[ok].astype(np.float32)
-        else:
-            inten = np.zeros(len(r), np.float32)
-        parts.append((xyz, times, inten, beams, index))
-        pending += len(r)
-        if pending >= batch_points:
-            yield flush()
-    if parts:
-        yield flush()

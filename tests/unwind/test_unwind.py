@@ -15,13 +15,12 @@ from lasermap_cli.cloud import Cloud
 from lasermap_cli.geometry import Trajectory, from_rotation_translation, rpy_deg_to_rotation
 from lasermap_cli.io.records import PointSlice
 from lasermap_cli.unwind import (
-    ActuatedMount,
     Gating,
     JointTrack,
     PoseGrid,
     UnwindStats,
     gate_mask,
-    unwind_actuated_scans,
+    to_mount_frame,
     unwind_points,
     unwind_slices,
 )
@@ -170,22 +169,43 @@ def test_actuated_lidar_unwinds_onto_the_scene() -> None:
             "tiny", seed=2, variant="actuated", duration=6.0, actuated_beams=271, people=0
         )
     )
-    mount_rig = survey.gt_rig.sensor("actuated")
-    mount = ActuatedMount(mount_rig.T_base_sensor, (1.0, 0.0, 0.0), np.eye(4))
-    joint = JointTrack.from_samples(survey.joint_states, "tilt_joint")
-    stats = UnwindStats()
-    cloud = Cloud.concatenate(
-        list(
-            unwind_actuated_scans(
-                survey.actuated_scans,
-                survey.gt_trajectory,
-                mount,
-                joint,
-                gating=Gating(0.3),
-                stats=stats,
-            )
-        )
+    from lasermap_cli.io.sensors import JointMotion, ResolvedScanner
+
+    mount = survey.gt_rig.sensor("actuated")
+    assert mount.actuation is not None
+    track = JointTrack.from_samples(survey.joint_states, "tilt_joint")
+    scanner = ResolvedScanner(
+        role="actuated",
+        topic="/tilt/scan",
+        kind="laserscan",
+        frame="tilt_laser",
+        mount=mount,
+        messages=len(survey.actuated_scans),
+        source="rig",
+        motion=JointMotion(track, "tilt_joint", "/joint_states", (1.0, 0.0, 0.0)),
+        T_moving_laser=mount.actuation.T_moving_laser,
     )
+    # what the stage does per batch: the laser's returns, gated, through the motor and the mount
+    xyz, t = [], []
+    for scan in survey.actuated_scans:
+        ok = scan.valid
+        r, a = scan.ranges[ok].astype(np.float64), scan.angles[ok]
+        xyz.append(np.column_stack([r * np.cos(a), r * np.sin(a), np.zeros(len(r))]))
+        t.append(scan.beam_times[ok])
+    points, times = np.concatenate(xyz), np.concatenate(t)
+    keep, _, _ = gate_mask(points, Gating(0.3))
+    in_mount, covered = to_mount_frame(scanner, points[keep], times[keep])
+    grid = PoseGrid.from_trajectory(survey.gt_trajectory, T_right=scanner.T_base_mount, dt=0.002)
+    stats = UnwindStats()
+    cloud = unwind_points(
+        in_mount[covered],
+        times[keep][covered],
+        np.zeros(int(covered.sum()), np.int64),
+        grid,
+        None,
+        stats=stats,
+    )
+    stats.points_in = len(points)
     assert len(cloud) > 0.8 * stats.points_in
     d = _mesh_distance(survey.scene.mesh(), cloud.xyz)
     inliers = d < 0.10
