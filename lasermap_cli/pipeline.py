@@ -115,11 +115,9 @@ class StageSpec:
     reads_sensor: bool = False  # the 3D sensor's gates are part of its fingerprint
 
     def required_inputs(self, config: StageConfig) -> tuple[str, ...]:
-        """Files in OUT the stage needs with ``config`` (the unwind of a calibrated rig also
-        needs rig.yaml)."""
-        if getattr(config, "rig", None) == "calibrated":
-            return (*self.inputs, "rig.yaml")
-        return self.inputs
+        """Files in OUT the stage needs with ``config`` (e.g. the unwind of a calibrated rig
+        also needs rig.yaml: `StageConfig.extra_inputs`)."""
+        return (*self.inputs, *config.extra_inputs())
 
     def load_function(self) -> StageFunction:
         module, _, attr = self.function.partition(":")
@@ -330,7 +328,7 @@ def _log_identity(log: Path) -> dict[str, Any]:
 def fingerprint(spec: StageSpec, ctx: StageContext) -> str:
     """Hash of what a stage's result depends on: parameters, topics, rig, log identity, input contents."""
     inputs: dict[str, Any] = {}
-    for name in (*spec.inputs, *spec.optional_inputs):
+    for name in (*spec.required_inputs(ctx.config), *spec.optional_inputs):
         path = ctx.path(name)
         inputs[name] = _file_digest(path) if path.is_file() else None
     rig = ctx.sensors.rig

@@ -220,3 +220,23 @@ def test_run_refuses_a_bad_set_before_any_stage(tmp_path: Path) -> None:
     )
     assert done.returncode == 3 and "max_rang" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
+
+
+def test_an_unwind_of_the_calibrated_rig_reruns_when_the_rig_changes(tmp_path: Path) -> None:
+    """rig.yaml is an input of unwind with ``rig: calibrated``: its contents are in the
+    fingerprint, so a new calibration makes the unwind stale."""
+    from lasermap_cli.config.unwind import UnwindConfig
+    from lasermap_cli.pipeline import STAGES, fingerprint
+
+    spec = STAGES["unwind"]
+    log = tmp_path / "log.bag"
+    log.write_bytes(b"x")
+    (tmp_path / "trajectory_2d.tum").write_text("0 0 0 0 0 0 0 1\n")
+    (tmp_path / "rig.yaml").write_text("base_frame: base_link\n")
+    ctx = StageContext(log=log, out_dir=tmp_path, config=UnwindConfig(rig="calibrated"))
+    assert spec.required_inputs(ctx.config) == ("trajectory_2d.tum", "rig.yaml")
+    before = fingerprint(spec, ctx)
+    (tmp_path / "rig.yaml").write_text("base_frame: base_link\nsensors: {}\n")
+    assert fingerprint(spec, ctx) != before
+    prior = StageContext(log=log, out_dir=tmp_path, config=UnwindConfig())
+    assert spec.required_inputs(prior.config) == ("trajectory_2d.tum",)

@@ -24,6 +24,10 @@ class StageConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
+    def extra_inputs(self) -> tuple[str, ...]:
+        """Files in the survey folder these parameters add to the stage's inputs."""
+        return ()
+
 
 def params_from(
     config: BaseModel, params: type[ParamsT], *, prefix: str = "", **overrides: Any

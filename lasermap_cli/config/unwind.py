@@ -29,3 +29,6 @@ class UnwindConfig(StageConfig):
         default_factory=lambda: ["intensity", "time", "slice", "beam"],
         description="per-point attributes written besides xyz",
     )
+
+    def extra_inputs(self) -> tuple[str, ...]:
+        return ("rig.yaml",) if self.rig == "calibrated" else ()
