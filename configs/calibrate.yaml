@@ -4,8 +4,12 @@
 # a file naming only some keys overrides just those.
 
 # --- what is estimated
-parameters: [x, y, z, roll, pitch, yaw]  # of x y z roll pitch yaw time_offset (deltas to the
-                         # prior: m, deg about the base axes, s); weakly observable ones are held
+parameters: [x, y, z, roll, pitch, yaw, lean]  # add time_offset for separately clocked sensors
+                         # deltas to the prior: the mount's x y z (m) and roll pitch yaw (deg
+                         # about the base axes), the sensor's time_offset (s, added to its
+                         # stamps), the carrier's forward lean at full gait (deg: a walker leans
+                         # into the walk and stands upright; only the standing stretches tell it
+                         # from the mount's pitch); weakly observable ones are held at the prior
 max_translation: 0.25    # largest correction of the prior, m
 max_rotation_deg: 10.0   # largest correction of the prior, deg
 max_time_offset: 0.05    # largest time offset correction, s

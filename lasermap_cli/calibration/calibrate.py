@@ -42,6 +42,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -59,6 +60,7 @@ from lasermap_cli.calibration.entropy import (
 from lasermap_cli.errors import StageError
 from lasermap_cli.geometry.se3 import rotation_to_rpy_deg
 from lasermap_cli.geometry.trajectory import Trajectory
+from lasermap_cli.semirigid.gait import gait_strength
 from lasermap_cli.unwind import PoseGrid
 
 __all__ = [
@@ -91,6 +93,7 @@ MOUNT_PARAMETERS: dict[str, tuple[str, float]] = {
     "pitch": ("rotation", 0.5),
     "yaw": ("rotation", 0.5),
     "time_offset": ("time", 0.002),
+    "lean": ("rotation", 0.5),
 }
 _ORDER = tuple(MOUNT_PARAMETERS)
 
@@ -105,6 +108,12 @@ class MountProblem:
     docstring; `scanner_problem` builds it from a trajectory). ``time_bounds`` is the span where
     ``outer`` is valid. For an actuated lidar pass points already turned by the joint angle into
     the actuator base (``Rot_axis(angle(t))·T_axis_laser·p``) and ``T_init = T_base_tiltbase``.
+    ``gait`` (N,): the carrier's gait strength at each point's time (0 standing, ≈1 cruising),
+    which the ``lean`` parameter scales: a walker pitches forward by ``lean·gait`` about the
+    base's y axis (None: no lean is modelled). The optimisation turns the base by
+    ``lean·(gait − mean gait)``, so that the mount's pitch and the lean are nearly uncorrelated
+    (a lean at the mean gait is a mount pitch); `CalibrationResult.T_final` takes the mean part
+    out of the mount again.
     """
 
     points: F64
@@ -112,6 +121,11 @@ class MountProblem:
     T_init: F64
     outer: OuterChain
     time_bounds: tuple[float, float] = (-math.inf, math.inf)
+    gait: F64 | None = None
+
+    @cached_property
+    def mean_gait(self) -> float:
+        return float(np.mean(self.gait)) if self.gait is not None and len(self.gait) else 0.0
 
 
 @dataclass(frozen=True)
@@ -155,6 +169,11 @@ class CalibrationResult:
     notes: list[str] = field(default_factory=list)
 
     @property
+    def lean_deg(self) -> float:
+        """The carrier's forward lean at full gait, deg (0 when not estimated)."""
+        return float(self.values_final.get("lean", 0.0))
+
+    @property
     def entropy_history(self) -> list[float]:
         return [h for s in self.stages for h in s.entropy]
 
@@ -170,7 +189,11 @@ class CalibrationResult:
 
         return {
             "initial": {**mount(self.T_init), "time_offset": 0.0},
-            "final": {**mount(self.T_final), "time_offset": round(self.time_offset, 6)},
+            "final": {
+                **mount(self.T_final),
+                "time_offset": round(self.time_offset, 6),
+                **({"carrier_lean_deg": round(self.lean_deg, 4)} if "lean" in self.free else {}),
+            },
             "delta": {k: round(v, 6) for k, v in self.values_final.items()},
             "parameters": list(self.parameters),
             "optimised": list(self.free),
@@ -228,6 +251,23 @@ def _chain_arrays(problem: MountProblem, idx: IntArray, shift: float) -> tuple[F
     return M, c
 
 
+def _lean(gait: F64 | None, lean_deg: float, q: F64) -> F64:
+    """(3, n) base-frame points ``q`` pitched forward by ``lean·gait`` (the carrier's lean;
+    ``gait`` centred on the pool's mean, see `MountProblem`), in place."""
+    if not lean_deg or gait is None:
+        return q
+    a = math.radians(lean_deg) * gait
+    c, s = np.cos(a), np.sin(a)
+    x = c * q[0] + s * q[2]
+    q[2] = c * q[2] - s * q[0]
+    q[0] = x
+    return q
+
+
+def _centred_gait(problem: MountProblem, idx: IntArray) -> F64 | None:
+    return None if problem.gait is None else problem.gait[idx] - problem.mean_gait
+
+
 class _Objective:
     """RQE over fixed weighted pairs as a function of the free parameters (Powell units)."""
 
@@ -256,6 +296,7 @@ class _Objective:
         self.p = np.ascontiguousarray(problem.points[touched].T)
         self.shift_is_free = "time_offset" in self.free
         self._outer = _chain_arrays(problem, touched, self.base.get("time_offset", 0.0))
+        self._gait = _centred_gait(problem, touched)
         self.evaluations = 0
 
     def values(self, u: F64) -> dict[str, float]:
@@ -268,6 +309,7 @@ class _Objective:
         """(3, n) map positions of the touched points."""
         T, shift = apply_parameters(self.problem.T_init, values)
         q = _rotate(T[:3, :3], T[:3, 3], self.p)
+        q = _lean(self._gait, values.get("lean", 0.0), q)
         M, c = (
             _chain_arrays(self.problem, self.touched, shift) if self.shift_is_free else self._outer
         )
@@ -310,8 +352,14 @@ def scanner_problem(
         m = grid.blended_components(np.clip(t[idx] + shift, grid.start, grid.end))
         return m[:9], m[9:]
 
+    strength = gait_strength(trajectory.times, trajectory.translations)
     return MountProblem(
-        pts, t, np.asarray(T_base_scanner, dtype=np.float64), outer, (grid.start, grid.end)
+        pts,
+        t,
+        np.asarray(T_base_scanner, dtype=np.float64),
+        outer,
+        (grid.start, grid.end),
+        gait=np.interp(t, trajectory.times, strength),
     )
 
 
@@ -326,6 +374,7 @@ def map_points(problem: MountProblem, values: dict[str, float], idx: IntArray | 
         part = idx[a : a + block]
         M, c = _chain_arrays(problem, part, shift)
         q = _rotate(T[:3, :3], T[:3, 3], np.ascontiguousarray(problem.points[part].T))
+        q = _lean(_centred_gait(problem, part), values.get("lean", 0.0), q)
         out[a : a + len(part)] = _outer_apply(M, c, q).T
     return out
 
@@ -401,7 +450,7 @@ class CalibrationParams:
     weak-direction test; max_evaluations: the budget of entropy evaluations.
     """
 
-    parameters: tuple[str, ...] = ("x", "y", "z", "roll", "pitch", "yaw")
+    parameters: tuple[str, ...] = ("x", "y", "z", "roll", "pitch", "yaw", "lean")
     sigmas: tuple[float, ...] = (0.2, 0.08, 0.03, 0.015)
     translation_sigma_max: float = 0.05
     radius_factor: float = 3.0
@@ -452,6 +501,8 @@ def calibrate_mount(
         )
     if not parameters:
         raise StageError("no calibration parameters asked for")
+    if "lean" in parameters and problem.gait is None:
+        raise StageError("the carrier's lean needs the gait strength of the pool's points")
     if len(problem.points) < 100:
         raise StageError(f"too few points to calibrate ({len(problem.points)})")
     if not sigmas:
@@ -606,6 +657,12 @@ def calibrate_mount(
         )
     free_all = tuple(p for p in names if p not in held)
     T_final, shift = apply_parameters(problem.T_init, values)
+    if values.get("lean"):  # the lean at the mean gait back out of the mount (class docstring)
+        turn = np.eye(4)
+        turn[:3, :3] = Rotation.from_rotvec(
+            [0.0, -math.radians(values["lean"]) * problem.mean_gait, 0.0]
+        ).as_matrix()
+        T_final = turn @ T_final
     return CalibrationResult(
         T_init=np.asarray(problem.T_init, dtype=np.float64),
         T_final=T_final,

@@ -39,8 +39,9 @@ def calibrate(
     params: str | None = typer.Option(
         None,
         "--params",
-        help="Comma-separated parameters: x,y,z,roll,pitch,yaw,time_offset "
-        "(default: the six of the pose).",
+        help="Comma-separated parameters: x,y,z,roll,pitch,yaw (the mount), time_offset "
+        "(the sensor's clock), lean (the walking carrier's forward lean); default: all but "
+        "time_offset, those the survey cannot observe held at the prior.",
     ),
     scanner_topic: str | None = typer.Option(
         None, help="PointCloud2 (or actuated LaserScan) topic of the 3D sensor (default: detected)."

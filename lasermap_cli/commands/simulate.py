@@ -46,6 +46,22 @@ def simulate(
         "walking rig has none).",
         rich_help_panel="Walk options",
     ),
+    profiler_tilt: str | None = typer.Option(
+        None,
+        "--profiler-tilt",
+        metavar="ROLL,PITCH",
+        help="The profiler as built is tilted by this, deg; its /tf_static says level "
+        "(default 0,0).",
+        rich_help_panel="Rig options",
+    ),
+    scanner_clock_offset: float | None = typer.Option(
+        None,
+        "--scanner-clock-offset",
+        min=-0.5,
+        max=0.5,
+        help="The 3D sensor's stamps run ahead of the profiler's by this, s (default 0).",
+        rich_help_panel="Rig options",
+    ),
     compression: str = typer.Option(
         "none",
         "--compression",
@@ -89,6 +105,8 @@ def simulate(
         variant=variant,
         route=route,
         odometry_rate=odometry_rate,
+        profiler_tilt_deg=_pair(profiler_tilt, "--profiler-tilt"),
+        scanner_clock_offset=scanner_clock_offset,
     )
     with stage_clock() as clock:
         rate_3d = config.scanner_slice_rate if variant == "rotating" else config.actuated_rate
@@ -115,3 +133,16 @@ def simulate(
         survey.summary["scanner_points"],
         clock.wall_s,
     )
+
+
+def _pair(text: str | None, option: str) -> tuple[float, float] | None:
+    """``"a,b"`` as two floats (None stays None: the preset's value)."""
+    from lasermap_cli.errors import ConfigError
+
+    if text is None:
+        return None
+    try:
+        a, b = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(f"{option} takes two numbers as A,B (got '{text}')") from None
+    return a, b

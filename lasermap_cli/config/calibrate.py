@@ -8,15 +8,16 @@ from lasermap_cli.config.base import StageConfig
 
 __all__ = ["CALIBRATION_PARAMETERS", "CalibrateConfig"]
 
-CALIBRATION_PARAMETERS = ("x", "y", "z", "roll", "pitch", "yaw", "time_offset")
+CALIBRATION_PARAMETERS = ("x", "y", "z", "roll", "pitch", "yaw", "time_offset", "lean")
 
 
 class CalibrateConfig(StageConfig):
     """Rényi-quadratic-entropy calibration of the 3D sensor's mount (Powell, coarse to fine)."""
 
     parameters: list[str] = Field(
-        default_factory=lambda: ["x", "y", "z", "roll", "pitch", "yaw"],
-        description="mount parameters to estimate: x y z roll pitch yaw time_offset",
+        default_factory=lambda: ["x", "y", "z", "roll", "pitch", "yaw", "lean"],
+        description="parameters to estimate: the mount's x y z roll pitch yaw, the sensor's "
+        "time_offset, the carrier's lean while walking (weakly observable ones are held)",
     )
     sigmas: list[float] = Field(
         default_factory=lambda: [0.2, 0.08, 0.03, 0.015],

@@ -156,6 +156,9 @@ class Rig:
 
     base_frame: str = "base_link"
     sensors: dict[str, SensorMount] = field(default_factory=dict)
+    #: a walking carrier pitches the rig forward by this × its gait strength, deg (calibrated;
+    #: `semirigid.gait.with_carrier_lean` puts it into a planar trajectory)
+    carrier_lean_deg: float = 0.0
 
     def sensor(self, role: str) -> SensorMount:
         try:
@@ -198,7 +201,10 @@ class Rig:
                     entry["joint_axis"] = rounded(a.joint_axis)
                 entry["calibrate"] = list(a.calibrate)
             sensors[role] = entry
-        return {"base_frame": self.base_frame, "sensors": sensors}
+        document: dict[str, Any] = {"base_frame": self.base_frame, "sensors": sensors}
+        if self.carrier_lean_deg:
+            document["carrier_lean_deg"] = round(float(self.carrier_lean_deg), 6)
+        return document
 
 
 # ---------------------------------------------------------------------------- the file schema
@@ -292,6 +298,13 @@ class RigFile(_Strict):
     sensors: Annotated[
         dict[str, dict[str, Any]], BeforeValidator(lambda v: {} if v is None else v)
     ] = Field(default_factory=dict, description="the sensors by role")
+    carrier_lean_deg: float = Field(
+        0.0,
+        ge=-10.0,
+        le=10.0,
+        description="forward lean of a walking carrier at full gait, deg (lasermap calibrate "
+        "--params …,lean writes it)",
+    )
 
 
 def rig_from_dict(
@@ -322,7 +335,7 @@ def rig_from_dict(
             raise ConfigError(
                 f"{source}{f':{line}' if line else ''}: sensors.{role}: {err}"
             ) from err
-    return Rig(base_frame=top.base_frame, sensors=sensors)
+    return Rig(base_frame=top.base_frame, sensors=sensors, carrier_lean_deg=top.carrier_lean_deg)
 
 
 def read_rig(path: str | os.PathLike[str]) -> Rig:

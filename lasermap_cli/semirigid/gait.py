@@ -32,9 +32,10 @@ from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
+from lasermap_cli.geometry.trajectory import Trajectory
 from lasermap_cli.semirigid.linear import NormalEquations
 
-__all__ = ["GaitPrior", "estimate_step_frequency", "gait_strength"]
+__all__ = ["GaitPrior", "estimate_step_frequency", "gait_strength", "with_carrier_lean"]
 
 F64 = NDArray[np.float64]
 
@@ -122,6 +123,17 @@ def gait_strength(node_times: F64, t0: F64) -> F64:
     if cruise <= 0:
         return np.zeros(len(node_times))
     return np.interp(node_times, grid, speed / cruise)
+
+
+def with_carrier_lean(trajectory: Trajectory, lean_deg: float) -> Trajectory:
+    """``trajectory`` with the body pitched forward by ``lean_deg × gait strength`` about its
+    own y axis: a walker leans into the walk and stands upright, which a planar SLAM cannot
+    see (the rig file's ``carrier_lean_deg``, estimated by calibrate's ``lean`` parameter)."""
+    if not lean_deg or len(trajectory) < 2:
+        return trajectory
+    strength = gait_strength(trajectory.times, trajectory.translations)
+    pitch = Rotation.from_rotvec(np.outer(np.radians(lean_deg) * strength, [0.0, 1.0, 0.0]))
+    return Trajectory(trajectory.times, trajectory.rotations * pitch, trajectory.translations)
 
 
 @dataclass(frozen=True)

@@ -91,6 +91,17 @@ class SurveyConfig(StageConfig):
     guess_translation_m: float = Field(
         0.05, ge=0, description="max translation error of /tf_static"
     )
+    profiler_tilt_deg: tuple[float, float] = Field(
+        (0.0, 0.0),
+        description="roll, pitch of the profiler as built, deg (its /tf_static says level)",
+    )
+    scanner_clock_offset: float = Field(
+        0.0,
+        ge=-0.5,
+        le=0.5,
+        description="the 3D sensor's stamps run ahead of the profiler's clock by this, s "
+        "(the true rig's time_offset is its negative)",
+    )
 
     # ground truth occupancy
     occupancy_resolution: float = Field(0.05, gt=0, description="gt_occupancy cell size, m")

@@ -135,6 +135,20 @@ def true_rig(variant: str, config: SurveyConfig | None = None) -> Rig:
     return Rig(base_frame="base_link", sensors={"profiler": profiler, third[0]: third[1]})
 
 
+def _as_built(rig: Rig, third_role: str, config: SurveyConfig) -> Rig:
+    """The rig as built: the profiler tilted by ``profiler_tilt_deg`` (the guess says level) and
+    the 3D sensor's clock ahead by ``scanner_clock_offset`` (its true ``time_offset`` undoes it)."""
+    profiler = rig.sensor("profiler")
+    roll, pitch = config.profiler_tilt_deg
+    if roll or pitch:
+        r0, p0, y0 = profiler.rotation_rpy_deg
+        profiler = replace(profiler, rotation_rpy_deg=(r0 + roll, p0 + pitch, y0))
+    third = rig.sensor(third_role)
+    if config.scanner_clock_offset:
+        third = replace(third, time_offset=third.time_offset - config.scanner_clock_offset)
+    return rig.with_sensor("profiler", profiler).with_sensor(third_role, third)
+
+
 def perturb_mount(
     mount: SensorMount, max_rotation_deg: float, max_translation: float, rng: np.random.Generator
 ) -> SensorMount:
@@ -223,17 +237,18 @@ def simulate_survey(
     )
     scene = _move_scene(building_floor(people.centres if config.people > 0 else None), x0, y0, yaw0)
 
-    gt_rig = true_rig(config.variant, config)
+    level_rig = true_rig(config.variant, config)
     third_role = "actuated" if config.variant == "actuated" else "scanner"
-    guess_rig = gt_rig.with_sensor(
+    guess_rig = level_rig.with_sensor(
         third_role,
         perturb_mount(
-            gt_rig.sensor(third_role),
+            level_rig.sensor(third_role),
             config.guess_rotation_deg,
             config.guess_translation_m,
             rng_guess,
         ),
     )
+    gt_rig = _as_built(level_rig, third_role, config)
     imperfections = Imperfections(dropout=config.dropout, outliers=config.outliers)
 
     verts, _ = scene.mesh(cylinder_segments=8)
@@ -309,6 +324,11 @@ def simulate_survey(
             rng_joint,
             progress=progress,
         )
+    if config.scanner_clock_offset:  # the 3D sensor stamps by its own clock (joint states too)
+        delta = config.scanner_clock_offset
+        slices = [replace(s, stamp=s.stamp + delta, time=s.time + delta) for s in slices]
+        actuated = [replace(s, stamp=s.stamp + delta) for s in actuated]
+        joints = [replace(j, stamp=j.stamp + delta) for j in joints]
     odometry = (
         wheel_odometry(
             trajectory,

@@ -35,6 +35,7 @@ from lasermap_cli.io.rig import SensorMount, write_rig
 from lasermap_cli.io.sensors import JointMotion, ResolvedScanner, SensorOptions, resolve_sensors
 from lasermap_cli.io.trajectories import read_tum
 from lasermap_cli.pipeline import ProgressFactory, Section, StageContext
+from lasermap_cli.semirigid.gait import with_carrier_lean
 from lasermap_cli.stages.unwind import scanner_section
 
 __all__ = ["calibrate", "run"]
@@ -79,6 +80,8 @@ def calibrate(
     with open_log(log) as opened:
         resolved = resolve_sensors(opened, sensors, profiler="optional")
         scanner = resolved.require_scanner()
+        prior_lean = resolved.rig().carrier_lean_deg
+        traj = with_carrier_lean(traj, prior_lean)
         pool = sample_pool(
             opened,
             scanner,
@@ -116,12 +119,16 @@ def calibrate(
         laser_result = None
         if _laser_link_free(scanner):
             laser_params = replace(
-                params, parameters=tuple(p for p in params.parameters if p != "time_offset")
+                params,
+                parameters=tuple(p for p in params.parameters if p not in ("time_offset", "lean")),
             )
             link = laser_link_problem(pool, calibrated, traj, time_margin=margin)
             laser_result = calibrate_mount(link, laser_params, progress=advance)
             calibrated = _with_laser_link(calibrated, laser_result.T_final)
-    rig_out = resolved.rig().with_sensor(calibrated.role, calibrated.mount)
+    rig_out = replace(
+        resolved.rig().with_sensor(calibrated.role, calibrated.mount),
+        carrier_lean_deg=prior_lean + result.lean_deg,
+    )
     png = out.parent / "calibrate.png"
     final = mount_problem(pool, calibrated, traj, time_margin=margin)
     with staged_outputs(out.parent) as stage:  # the rig and its figure appear together

@@ -27,6 +27,7 @@ from lasermap_cli.io.sensors import SensorOptions, resolve_sensors
 from lasermap_cli.io.trajectories import read_tum, write_tum
 from lasermap_cli.pipeline import ProgressFactory, Section, StageContext
 from lasermap_cli.semirigid import IterationStats, RefineParams, refine_trajectory
+from lasermap_cli.semirigid.gait import with_carrier_lean
 from lasermap_cli.semirigid.semirigid import RefineResult
 from lasermap_cli.unwind import unwind_slices
 
@@ -111,7 +112,9 @@ def refine(
     initial = read_tum(trajectory)
     gate = gating.gating()
     with open_log(log) as opened:
-        scanner = resolve_sensors(opened, sensors, profiler=False).require_scanner()
+        resolved = resolve_sensors(opened, sensors, profiler=False)
+        scanner = resolved.require_scanner()
+        initial = with_carrier_lean(initial, resolved.rig().carrier_lean_deg)
         if scanner.kind != "pointcloud2":
             raise StageError(
                 "refine needs a PointCloud2 scanner topic (the actuated lidar is not supported yet)"

@@ -21,6 +21,7 @@ from lasermap_cli.io.scanner_stream import scanner_batches
 from lasermap_cli.io.sensors import ResolvedScanner, SensorOptions, resolve_sensors
 from lasermap_cli.io.trajectories import read_tum
 from lasermap_cli.pipeline import ProgressFactory, Section, StageContext
+from lasermap_cli.semirigid.gait import with_carrier_lean
 from lasermap_cli.unwind import PoseGrid, UnwindStats, to_mount_frame, unwind_points
 
 __all__ = ["run", "scanner_section", "unwind", "warn_unknown_axis"]
@@ -63,8 +64,10 @@ def unwind(
     stats = UnwindStats()
     started = time.perf_counter()
     with open_log(log) as opened:
-        scanner = resolve_sensors(opened, sensors, profiler=False).require_scanner()
+        resolved = resolve_sensors(opened, sensors, profiler=False)
+        scanner = resolved.require_scanner()
         warn_unknown_axis(scanner)
+        traj = with_carrier_lean(traj, resolved.rig().carrier_lean_deg)
         grid = PoseGrid.from_trajectory(traj, T_right=scanner.T_base_mount, dt=config.pose_grid_dt)
         bar = (
             progress("unwind", scanner.messages, "slices")

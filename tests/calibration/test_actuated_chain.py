@@ -94,8 +94,13 @@ def test_actuated_chain_without_a_rig_file(angle_on: str, seed: int, tmp_path: P
         unwind(log, trajectory, out, load_config(UnwindConfig), SensorOptions(rig=rig_file))
         clouds[name] = read_cloud(out)
     calibrated, truth = clouds["calibrated"], clouds["truth"]
-    assert np.array_equal(calibrated.time, truth.time)
-    shift = (calibrated.xyz - truth.xyz).mean(axis=0)
+    # the same returns (matched by slice and beam: a calibrated clock offset, when asked for,
+    # moves one or two at the ends out of the motor's span), their times apart by that offset
+    keys = [c.slice_index * 100_000 + c.beam_index for c in (calibrated, truth)]
+    _, a, b = np.intersect1d(*keys, return_indices=True)
+    assert len(a) > 0.999 * len(truth.time)
+    assert np.abs(calibrated.time[a] - truth.time[b]).max() < 1e-3
+    shift = (calibrated.xyz[a] - truth.xyz[b]).mean(axis=0)
     assert abs(shift[0]) < 0.01 and abs(shift[1]) < 0.01  # only the height is unobservable
     rms_calibrated = _inlier_rms(survey, calibrated.xyz - shift)
     rms_truth = _inlier_rms(survey, truth.xyz)
