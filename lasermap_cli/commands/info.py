@@ -176,6 +176,14 @@ def _collect(
                 }
             )
     data["tf"] = tf_data
+    from lasermap_cli.io.images import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE, image_topic_size
+
+    for name, t in topics.items():
+        if t.msgtype in (IMAGE, COMPRESSED_IMAGE, CAMERA_INFO):
+            size = image_topic_size(log, name)
+            data["topics"][name]["image"] = (
+                None if size is None else {"width": size[0], "height": size[1], "encoding": size[2]}
+            )
     try:
         found = detect_topics(
             log,
@@ -259,6 +267,21 @@ def _print_human(data: dict[str, Any]) -> None:
                 str(p["sampled"]),
             )
         console.print(pt)
+    cameras = {n: t for n, t in data["topics"].items() if t.get("image")}
+    if cameras:
+        ct = Table(title="Cameras (first message)", title_justify="left")
+        for col in ("topic", "type", "size px", "encoding / model", "rate Hz"):
+            ct.add_column(col)
+        for name, t in cameras.items():
+            im = t["image"]
+            ct.add_row(
+                name,
+                t["type"].rsplit("/", 1)[-1],
+                f"{im['width']}×{im['height']}",
+                im["encoding"] or "-",
+                f"{t['rate_hz']:.2f}",
+            )
+        console.print(ct)
     tf = data["tf"]
     if tf["static"] or tf["dynamic"]:
         tt = Table(title="Transforms (T_parent_child)", title_justify="left")
