@@ -14,7 +14,17 @@ PACKAGE = Path(__file__).resolve().parents[1] / "lasermap_cli"
 #: the command-line layer: the only modules that may import typer or lasermap_cli.commands
 CLI = {"cli.py", "__main__.py", "commands"}
 #: the domain and io/geometry layers: they import neither the stages nor the pipeline
-DOMAIN = ["calibration", "geometry", "io", "maps", "semirigid", "slam2d", "unwind.py", "cloud.py"]
+DOMAIN = [
+    "calibration",
+    "geometry",
+    "io",
+    "maps",
+    "semirigid",
+    "slam2d",
+    "unwind.py",
+    "cloud.py",
+    "depth2scan.py",
+]
 
 
 def _modules(*names: str) -> list[Path]:

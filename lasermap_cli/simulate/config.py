@@ -9,7 +9,46 @@ from pydantic import Field
 from lasermap_cli.config.base import StageConfig, validate
 from lasermap_cli.errors import ConfigError
 
-__all__ = ["PRESETS", "SurveyConfig", "preset_config"]
+__all__ = ["PRESETS", "DepthCameraConfig", "SurveyConfig", "preset_config"]
+
+
+class DepthCameraConfig(StageConfig):
+    """A Kinect-v2-like depth camera on the rig (``sensor_msgs/Image`` + ``CameraInfo``): an
+    ideal pinhole whose depth is cast against the scene at each frame's stamp."""
+
+    width: int = Field(512, ge=8, description="image width, px")
+    height: int = Field(424, ge=8, description="image height, px")
+    hfov_deg: float = Field(70.6, gt=10, lt=170, description="horizontal field of view, deg")
+    rate: float = Field(30.0, gt=0, le=30, description="frames per second")
+    depth_min: float = Field(0.5, ge=0, description="nearest measured depth, m")
+    depth_max: float = Field(4.5, gt=0, description="farthest measured depth, m")
+    noise: float = Field(0.0015, ge=0, description="depth noise sigma, constant part, m")
+    noise_growth: float = Field(
+        0.0005, ge=0, description="depth noise sigma growing with depth²: σ = noise + this·d², m"
+    )
+    dropout: float = Field(0.01, ge=0, lt=1, description="fraction of pixels randomly missing")
+    edge_jump: float = Field(
+        0.05,
+        ge=0,
+        description="a pixel whose depth differs from a neighbour's by more than this fraction "
+        "of its depth is missing (flying pixels at edges; 0: kept)",
+    )
+    dark_reflectivity: float = Field(
+        0.32, ge=0, le=1, description="surfaces darker than this return no depth (metal: 0.30)"
+    )
+    encoding: Literal["32FC1", "16UC1"] = Field(
+        "32FC1", description="Image encoding: 32FC1 (m, NaN = none) or 16UC1 (mm, 0 = none)"
+    )
+    topic: str = Field("/camera/depth/image_raw", min_length=1, description="Image topic")
+    info_topic: str = Field(
+        "/camera/depth/camera_info", min_length=1, description="CameraInfo topic"
+    )
+    translation: tuple[float, float, float] = Field(
+        (0.15, 0.0, 0.2), description="camera_link in base_link, m"
+    )
+    rotation_rpy_deg: tuple[float, float, float] = Field(
+        (0.0, 8.0, 0.0), description="camera_link roll, pitch (positive: down), yaw in base_link"
+    )
 
 
 class SurveyConfig(StageConfig):
@@ -83,6 +122,11 @@ class SurveyConfig(StageConfig):
     )
     odometry_noise: float = Field(0.01, ge=0, description="translation noise per √m walked, m")
     odometry_yaw_noise_deg: float = Field(0.5, ge=0, description="heading noise per √m walked, deg")
+
+    # optional depth camera (off by default: the logs without it stay byte-identical)
+    depth_camera: DepthCameraConfig | None = Field(
+        None, description="a depth camera on the rig (Image + CameraInfo topics), or none"
+    )
 
     # imperfections
     dropout: float = Field(0.01, ge=0, lt=1, description="fraction of returns randomly missing")

@@ -21,6 +21,7 @@ from lasermap_cli.geometry.trajectory import Trajectory
 from lasermap_cli.io.grids import OccupancyGrid
 from lasermap_cli.io.records import JointStateSample, LaserScan, OdometrySample, PointSlice
 from lasermap_cli.io.rig import Actuation, Rig, SensorMount
+from lasermap_cli.simulate.camera import DepthFrame, simulate_depth_camera
 from lasermap_cli.simulate.config import SurveyConfig
 from lasermap_cli.simulate.motion import PeopleModel, carrier_trajectory
 from lasermap_cli.simulate.odometry import wheel_odometry
@@ -75,6 +76,7 @@ class SimulatedSurvey:
     gt_occupancy: OccupancyGrid
     actuated_scans: list[LaserScan] = field(default_factory=list)  # variant "actuated" only
     odometry: list[OdometrySample] = field(default_factory=list)  # config.odometry_rate > 0
+    depth_frames: list[DepthFrame] = field(default_factory=list)  # config.depth_camera set
     summary: dict[str, Any] = field(default_factory=dict)
 
 
@@ -195,10 +197,10 @@ def simulate_survey(
     config: SurveyConfig, *, progress: Callable[[int], None] | None = None
 ) -> SimulatedSurvey:
     """Simulate the survey ``config`` describes; ``progress`` advances by messages produced."""
-    # the 7th stream (odometry) was added later: spawned children do not depend on the count,
-    # so the first six draw as before
-    seeds = np.random.SeedSequence(config.seed).spawn(7)
-    rng_motion, rng_people, rng_prof, rng_scan, rng_guess, rng_joint, rng_odom = (
+    # the 7th stream (odometry) and the 8th (depth camera) were added later: spawned children
+    # do not depend on the count, so the first six draw as before
+    seeds = np.random.SeedSequence(config.seed).spawn(8)
+    rng_motion, rng_people, rng_prof, rng_scan, rng_guess, rng_joint, rng_odom, rng_depth = (
         np.random.default_rng(s) for s in seeds
     )
     traj_b, walk = carrier_trajectory(
@@ -341,6 +343,11 @@ def simulate_survey(
         if config.odometry_rate > 0
         else []
     )
+    depth_frames = (
+        simulate_depth_camera(scene, trajectory, config.depth_camera, rng_depth, progress=progress)
+        if config.depth_camera is not None
+        else []
+    )
     summary: dict[str, Any] = {
         "walk": walk,
         "world_from_building": {"x": x0, "y": y0, "yaw_deg": math.degrees(yaw0)},
@@ -352,6 +359,8 @@ def simulate_survey(
         "odometry": len(odometry),
         "trajectory_poses": len(trajectory),
     }
+    if config.depth_camera is not None:  # a new key only when used: old survey.json unchanged
+        summary["depth_frames"] = len(depth_frames)
     return SimulatedSurvey(
         config=config,
         gt_trajectory=trajectory,
@@ -364,5 +373,6 @@ def simulate_survey(
         gt_occupancy=occupancy.grid(),
         actuated_scans=actuated,
         odometry=odometry,
+        depth_frames=depth_frames,
         summary=summary,
     )

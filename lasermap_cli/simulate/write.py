@@ -27,6 +27,14 @@ from lasermap_cli.io.grids import write_map_server
 from lasermap_cli.io.records import JointStateSample, LaserScan, OdometrySample, PointSlice
 from lasermap_cli.io.rig import Rig, write_rig
 from lasermap_cli.io.trajectories import write_tum
+from lasermap_cli.simulate.camera import (
+    CAMERA_FRAME,
+    OPTICAL_FRAME,
+    T_LINK_OPTICAL,
+    DepthFrame,
+    T_base_link,
+    camera_info,
+)
 from lasermap_cli.simulate.survey import JOINT_TOPIC, ODOMETRY_TOPIC, SimulatedSurvey
 
 __all__ = [
@@ -86,6 +94,9 @@ class _Messages:
         self.PoseWithCovariance = t["geometry_msgs/msg/PoseWithCovariance"]
         self.Twist = t["geometry_msgs/msg/Twist"]
         self.TwistWithCovariance = t["geometry_msgs/msg/TwistWithCovariance"]
+        self.Image = t["sensor_msgs/msg/Image"]
+        self.CameraInfo = t["sensor_msgs/msg/CameraInfo"]
+        self.RegionOfInterest = t["sensor_msgs/msg/RegionOfInterest"]
         self._seq = 0
         fields = [("x", 0), ("y", 4), ("z", 8), ("intensity", 12), ("time", 16)]
         self.cloud_fields = [
@@ -181,6 +192,48 @@ class _Messages:
     def tf(self, transforms: list[Any]) -> Any:
         return self.TFMessage(transforms=transforms)
 
+    def depth_image(self, frame: DepthFrame, encoding: str) -> Any:
+        """32FC1 metres with NaN for no depth, or 16UC1 millimetres with 0 for none."""
+        h, w = frame.depth.shape
+        if encoding == "16UC1":
+            mm = np.nan_to_num(np.round(frame.depth * 1000.0), nan=0.0)
+            raw = np.clip(mm, 0, 65535).astype("<u2")
+        else:
+            raw = frame.depth.astype("<f4")
+        return self.Image(
+            header=self.header(frame.stamp, OPTICAL_FRAME),
+            height=h,
+            width=w,
+            encoding=encoding,
+            is_bigendian=0,
+            step=w * raw.itemsize,
+            data=np.frombuffer(raw.tobytes(), dtype=np.uint8),
+        )
+
+    def camera_info(self, stamp: float, info: Any) -> Any:
+        """A ``sensor_msgs/CameraInfo`` (ROS 1 names its arrays in capitals)."""
+        P = np.zeros((3, 4))
+        P[:, :3] = info.K
+        arrays = {
+            "d": np.asarray(info.D, dtype=np.float64),
+            "k": np.asarray(info.K, dtype=np.float64).ravel(),
+            "r": np.eye(3).ravel(),
+            "p": P.ravel(),
+        }
+        if self.ros == 1:
+            arrays = {key.upper(): value for key, value in arrays.items()}
+        roi = self.RegionOfInterest(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+        return self.CameraInfo(
+            header=self.header(stamp, OPTICAL_FRAME),
+            height=info.height,
+            width=info.width,
+            distortion_model=info.distortion_model,
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+            **arrays,
+        )
+
 
 # -- the message stream ----------------------------------------------------------------
 
@@ -207,11 +260,16 @@ def _topics(survey: SimulatedSurvey) -> dict[str, tuple[str, str]]:
             topics["tf"] = _TOPIC_TYPES["tf"]
     if survey.odometry:
         topics["odometry"] = _TOPIC_TYPES["odometry"]
+    camera = survey.config.depth_camera
+    if camera is not None and survey.depth_frames:
+        topics["depth"] = (camera.topic, "sensor_msgs/msg/Image")
+        topics["camera_info"] = (camera.info_topic, "sensor_msgs/msg/CameraInfo")
     return topics
 
 
-def _static_transforms(rig: Rig, messages: _Messages, stamp: float) -> Any:
-    """Every sensor's mount, and an actuated laser's link on the part its motor turns."""
+def _static_transforms(rig: Rig, messages: _Messages, stamp: float, camera: Any = None) -> Any:
+    """Every sensor's mount, an actuated laser's link on the part its motor turns, and the
+    depth camera's mount and optical frame (true, as the profiler's) when it has one."""
     transforms = [
         messages.transform(stamp, rig.base_frame, m.frame, m.T_base_sensor)
         for m in rig.sensors.values()
@@ -222,13 +280,19 @@ def _static_transforms(rig: Rig, messages: _Messages, stamp: float) -> Any:
             transforms.append(
                 messages.transform(stamp, a.moving_frame, a.laser_frame, a.T_moving_laser)
             )
+    if camera is not None:
+        transforms.append(
+            messages.transform(stamp, rig.base_frame, CAMERA_FRAME, T_base_link(camera))
+        )
+        transforms.append(messages.transform(stamp, CAMERA_FRAME, OPTICAL_FRAME, T_LINK_OPTICAL))
     return messages.tf(transforms)
 
 
 def _stream(survey: SimulatedSurvey, messages: _Messages) -> Iterator[tuple[float, str, Any]]:
     """(stamp, key, message) in time order; the guess extrinsics first on /tf_static."""
     t0 = survey.gt_trajectory.start
-    yield t0, "tf_static", _static_transforms(survey.guess_rig, messages, t0)
+    camera = survey.config.depth_camera if survey.depth_frames else None
+    yield t0, "tf_static", _static_transforms(survey.guess_rig, messages, t0, camera)
 
     def gen_scans(key: str, scans: list[LaserScan]) -> Iterator[tuple[float, str, Any]]:
         for s in scans:
@@ -251,7 +315,15 @@ def _stream(survey: SimulatedSurvey, messages: _Messages) -> Iterator[tuple[floa
         for o in survey.odometry:
             yield o.stamp, "odometry", o
 
+    def gen_depth() -> Iterator[tuple[float, str, Any]]:
+        for f in survey.depth_frames:
+            yield f.stamp, "camera_info", f
+            yield f.stamp, "depth", f
+
     parts = [gen_scans("profiler", survey.profiler_scans), gen_slices(), gen_odometry()]
+    if camera is not None:
+        parts.append(gen_depth())
+        info = camera_info(camera)
     if survey.actuated_scans:
         parts += [gen_scans("actuated", survey.actuated_scans), gen_joints()]
     actuated = survey.gt_rig.sensors.get("actuated")
@@ -264,6 +336,11 @@ def _stream(survey: SimulatedSurvey, messages: _Messages) -> Iterator[tuple[floa
             yield stamp, key, messages.joint_state(record)
         elif key == "odometry":
             yield stamp, key, messages.odometry(record)
+        elif key == "depth":
+            assert camera is not None
+            yield stamp, key, messages.depth_image(record, camera.encoding)
+        elif key == "camera_info":
+            yield stamp, key, messages.camera_info(stamp, info)
         else:  # the motor transform mount -> moving part (the laser itself when flat)
             assert actuated is not None and actuated.actuation is not None
             T = np.eye(4)
@@ -455,6 +532,7 @@ def write_ply_mesh(
 
 def message_count(survey: SimulatedSurvey) -> int:
     n = 1 + len(survey.profiler_scans) + len(survey.scanner_slices) + len(survey.odometry)
+    n += 2 * len(survey.depth_frames)
     return n + len(survey.actuated_scans) + 2 * len(survey.joint_states)
 
 
@@ -515,7 +593,7 @@ def write_survey(
         "compression": compression,
         "storage": storage if fmt == "ros2" else None,
         "seed": survey.config.seed,
-        "config": survey.config.model_dump(),
+        "config": survey.config.model_dump(exclude=_unset_optional(survey)),
         "messages": message_count(survey),
         "counts": {k: v for k, v in survey.summary.items() if not k.startswith("_")},
         "frames": {
@@ -533,6 +611,11 @@ def write_survey(
     }
     atomic_write_text(out / "survey.json", json.dumps(info, indent=2) + "\n")
     return path
+
+
+def _unset_optional(survey: SimulatedSurvey) -> set[str]:
+    """Optional sensors left out of survey.json when off, so that it reads as before them."""
+    return {"depth_camera"} if survey.config.depth_camera is None else set()
 
 
 def write_ground_truth(survey: SimulatedSurvey, out_dir: str | os.PathLike[str]) -> None:
