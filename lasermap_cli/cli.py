@@ -24,6 +24,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("info", "info", "info"),
     ("simulate", "simulate", "simulate"),
     ("slam2d", "slam2d", "slam2d"),
+    ("depth2scan", "depth2scan", "depth2scan"),
     ("unwind", "unwind", "unwind"),
     ("calibrate", "calibrate", "calibrate"),
     ("refine", "refine", "refine"),

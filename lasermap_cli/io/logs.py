@@ -152,6 +152,10 @@ class _Backend:
         """False for topics whose messages are not ROS 1/ROS 2 encoded (e.g. JSON in MCAP)."""
         return True
 
+    def codec(self, topic: str) -> tuple[Any, str]:
+        """The typestore that defines ``topic``'s type and its wire format (``ros1``/``cdr``)."""
+        raise LogError(f"{self.path.name}: a {self.kind} log holds no serialised messages")
+
     def fill_times(self) -> None:
         """Fill first_ns/last_ns of every channel (cheaply from indexes when possible)."""
         missing = [c.topic for c in self.channels.values() if c.first_ns is None and c.count]
@@ -243,6 +247,9 @@ class _RosbagsBackend(_Backend):
         if self.reader.is2:
             return lambda raw: store.deserialize_cdr(raw, msgtype)
         return lambda raw: store.deserialize_ros1(raw, msgtype)
+
+    def codec(self, topic: str) -> tuple[Any, str]:
+        return self.reader.typestore, "cdr" if self.reader.is2 else "ros1"
 
     def close(self) -> None:
         self.reader.close()
@@ -381,6 +388,14 @@ class _McapBackend(_Backend):
             f"{self.path.name}: topic {topic!r} uses message encoding {encoding!r}; "
             "lasermap reads 'cdr' (ROS 2) and 'ros1'"
         )
+
+    def codec(self, topic: str) -> tuple[Any, str]:
+        encoding = self.encodings.get(topic, "")
+        if not self.decodable(topic):
+            raise LogError(
+                f"{self.path.name}: topic {topic!r} ({encoding or '?'}) is not a ROS message"
+            )
+        return self.typestore, encoding
 
     def close(self) -> None:
         self.stream.close()
@@ -582,6 +597,23 @@ class Log:
         """
         for topic, t_ns, raw in self._raw(topics, start, end):
             yield topic, t_ns * 1e-9, self._decode(topic, raw, t_ns)
+
+    def raw_messages(
+        self, topics: str | Iterable[str] | None = None
+    ) -> Iterator[tuple[str, int, Any]]:
+        """(topic, receive time ns, serialised bytes) in receive-time order, undecoded: for
+        copying a log (`codec` says how the bytes are encoded; `decode` decodes one)."""
+        yield from self._raw(topics, None, None)
+
+    def codec(self, topic: str) -> tuple[Any, str]:
+        """(typestore defining the topic's type, ``ros1`` or ``cdr``) of `raw_messages`' bytes;
+        `LogError` for a log that holds none (CARMEN) or a topic that is no ROS message."""
+        self.topic(topic)
+        return self._backend.codec(topic)
+
+    def decode(self, topic: str, raw: Any, t_ns: int) -> Any:
+        """One message of `raw_messages` as a rosbags message object."""
+        return self._decode(topic, raw, t_ns)
 
     def _raw(
         self, topics: str | Iterable[str] | None, start: float | None, end: float | None

@@ -25,7 +25,8 @@ def depth_survey() -> SimulatedSurvey:
             scanner_beams=8,
             scanner_slice_rate=10.0,
             odometry_rate=50.0,
-            route="east",  # corridors: walls within the camera's 4.5 m
+            route="east",  # a corridor: walls within the camera's 4.5 m (after 9 s the walk
+            duration=9.0,  # turns into open space a 70° camera sees nothing of)
             depth_camera=CAMERA,
         )
     )
