@@ -8,6 +8,15 @@ bin of the scan then takes the nearest kept point's planar range ``hypot(p^v_x, 
 bins without one are ``+inf`` (REP 117: nothing within range). A pixel without a valid depth
 (0, NaN, outside ``[depth_min, depth_max]``) never becomes a return.
 
+The nearest point of a bin lies anywhere in it, but the scan puts it on the bin's centre ray:
+on a surface seen at a grazing angle (a corridor's walls ahead) the nearest point sits at the
+bin's near edge, so the wall is drawn closer than it is, by the same amount in every scan, and
+2D SLAM reads the corridor as moving with the sensor. ``footprint`` < 1 takes the nearest
+point within that fraction of the bin around its centre ray (the whole bin when that part
+holds none), as a laser beam of that width would: with a 512 px camera and 0.5° bins,
+``footprint`` 0.25 cut the slam2d ATE of a simulated corridor walk from 14.5 to 9.4 cm
+(tests/benchmarks/bench_depth2scan.py). 1 is the paper's rule.
+
 Speed: ``p^v = d · (R ray) + t`` is linear in ``d``, so ``R ray`` is computed once per camera
 and pose, and so is the set of pixels whose ray can meet the band at any depth within range;
 a frame touches only those pixels (a gather, a multiply-add and a compare each), and only the
@@ -46,7 +55,9 @@ _MODELS = ("plumb_bob", "rational_polynomial")
 class VirtualScanParams:
     """A virtual scan: its band ``band`` (ε, m) around the virtual xy plane, ``beams`` bins
     from ``angle_min`` to ``angle_max`` (rad, both bins' centres), and the camera's valid
-    depth ``depth_min``…``depth_max`` (m, along the optical axis; Kinect v2: 0.5–4.5 m)."""
+    depth ``depth_min``…``depth_max`` (m, along the optical axis; Kinect v2: 0.5–4.5 m);
+    ``footprint`` the fraction of a bin around its centre ray whose nearest point is preferred
+    (1: the whole bin, paper 003; see the module docstring)."""
 
     band: float = 0.05
     angle_min: float = -math.pi / 3
@@ -54,10 +65,13 @@ class VirtualScanParams:
     beams: int = 240
     depth_min: float = 0.5
     depth_max: float = 4.5
+    footprint: float = 1.0
 
     def __post_init__(self) -> None:
         if not (self.band > 0 and self.beams >= 2 and self.angle_max > self.angle_min):
             raise ValueError(f"not a virtual scan: {self}")
+        if not 0 < self.footprint <= 1:
+            raise ValueError(f"footprint {self.footprint} is not a fraction of a bin in (0, 1]")
         if not (0 <= self.depth_min < self.depth_max):
             raise ValueError(f"depth range {self.depth_min}…{self.depth_max} m is empty")
 
@@ -152,9 +166,17 @@ class VirtualScanner:
         dk = d[idx]
         x = dk * ax[idx] + tx
         y = dk * ay[idx] + ty
-        b = np.rint((np.arctan2(y, x) - np.float32(p.angle_min)) / np.float32(p.angle_increment))
+        f = (np.arctan2(y, x) - np.float32(p.angle_min)) / np.float32(p.angle_increment)
+        b = np.rint(f)
         inside = (b >= 0) & (b < p.beams)
-        np.minimum.at(out, b[inside].astype(np.intp), np.hypot(x[inside], y[inside]))
+        bins = b[inside].astype(np.intp)
+        r = np.hypot(x[inside], y[inside])
+        np.minimum.at(out, bins, r)
+        if p.footprint < 1.0:
+            central = np.abs(f[inside] - b[inside]) <= np.float32(p.footprint / 2)
+            centre = np.full(p.beams, np.inf, dtype=np.float32)
+            np.minimum.at(centre, bins[central], r[central])
+            out = np.where(np.isfinite(centre), centre, out)
         return out
 
     def scan(self, image: DepthImage, frame_id: str) -> LaserScan:

@@ -38,6 +38,13 @@ def depth2scan(
     band: float = typer.Option(0.05, min=0.0001, help="Half height ε of the scan band, m."),
     fov: str = typer.Option("-60,60", help="First and last beam's angle, deg."),
     beams: int = typer.Option(240, min=2, help="Beams (angular bins) per scan."),
+    footprint: float = typer.Option(
+        1.0,
+        min=0.01,
+        max=1.0,
+        help="Prefer the nearest point within this fraction of a bin around its centre ray "
+        "(1: the whole bin, paper 003; 0.25 draws walls seen at a grazing angle truer).",
+    ),
     depth_min: float = typer.Option(0.5, min=0.0, help="Nearest valid depth, m."),
     depth_max: float = typer.Option(4.5, min=0.01, help="Farthest valid depth, m."),
     scan_topic: str | None = typer.Option(
@@ -92,6 +99,7 @@ def depth2scan(
         beams=beams,
         depth_min=depth_min,
         depth_max=depth_max,
+        footprint=footprint,
     )
     with progress_bar("depth2scan", None, "msgs") as advance:
         result = depth_to_scans(

@@ -116,3 +116,34 @@ def test_virtual_scan_lies_on_the_scene(
     wrong = _beam_ends_world(depth_survey, T_base_virtual, params)
     wrong = (wrong - T_base_virtual[:3, 3]) + shifted[:3, 3]  # shift in the world is enough here
     assert (scene_distance(wrong) <= 0.02).mean() < 0.6
+
+
+def test_a_narrow_footprint_draws_a_grazing_wall_truer() -> None:
+    """A wall along the view (y = 0.8 m) seen at 6–30°: the nearest point of a 1° bin sits at its
+    near edge and the wall is drawn closer; a footprint of a quarter bin is 4× truer."""
+    info = CameraInfo(
+        0.0,
+        "optical",
+        640,
+        60,
+        np.array([[600.0, 0, 319.5], [0, 600.0, 29.5], [0, 0, 1.0]]),
+        (),
+        "",
+    )
+    T_virtual_optical = _pose((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)) @ T_LINK_OPTICAL
+    rays = pixel_rays(info) @ T_virtual_optical[:3, :3].T
+    with np.errstate(divide="ignore"):
+        depth = np.where(rays[:, 1] > 0.1, 0.8 / rays[:, 1], np.nan)  # only the left wall
+    depth = depth.astype(np.float32).reshape(60, 640)
+    errors = {}
+    for footprint in (1.0, 0.25):
+        params = VirtualScanParams(
+            angle_min=-0.5, angle_max=0.5, beams=58, depth_max=10.0, footprint=footprint
+        )
+        ranges = VirtualScanner(info, T_virtual_optical, params).ranges(depth)
+        angles = params.angle_min + params.angle_increment * np.arange(params.beams)
+        ok = np.isfinite(ranges)
+        assert ok.sum() > 15
+        errors[footprint] = np.abs(ranges[ok] * np.sin(angles[ok]) - 0.8).mean()
+    assert errors[1.0] > 0.01  # about 2 cm: the paper's rule is biased here
+    assert errors[0.25] < errors[1.0] / 3
