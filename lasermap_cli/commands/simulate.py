@@ -62,6 +62,24 @@ def simulate(
         help="The 3D sensor's stamps run ahead of the profiler's by this, s (default 0).",
         rich_help_panel="Rig options",
     ),
+    depth_camera: bool = typer.Option(
+        False,
+        "--depth-camera",
+        help="Add a Kinect-v2-like depth camera (Image 32FC1 + CameraInfo on /camera/depth/…, "
+        "its tf) for `lasermap depth2scan`.",
+        rich_help_panel="Depth camera",
+    ),
+    depth_size: str = typer.Option(
+        "512x424", "--depth-size", help="Its image size WxH, px.", rich_help_panel="Depth camera"
+    ),
+    depth_rate: float = typer.Option(
+        30.0,
+        "--depth-rate",
+        min=0.1,
+        max=30.0,
+        help="Its frames per second (each costs a ray cast per pixel).",
+        rich_help_panel="Depth camera",
+    ),
     compression: str = typer.Option(
         "none",
         "--compression",
@@ -97,6 +115,13 @@ def simulate(
     if variant not in ("rotating", "actuated"):
         raise ConfigError(f"unknown --variant '{variant}' (known: rotating, actuated)")
     check_log_options(fmt, compression, storage)
+    camera = None
+    if depth_camera:
+        try:
+            width, height = (int(v) for v in depth_size.lower().split("x"))
+        except ValueError as err:
+            raise ConfigError(f"--depth-size takes WxH, e.g. 512x424, not {depth_size!r}") from err
+        camera = {"width": width, "height": height, "rate": depth_rate}
     config = preset_config(
         preset,
         seed=seed,
@@ -107,6 +132,7 @@ def simulate(
         odometry_rate=odometry_rate,
         profiler_tilt_deg=_pair(profiler_tilt, "--profiler-tilt"),
         scanner_clock_offset=scanner_clock_offset,
+        depth_camera=camera,
     )
     with stage_clock() as clock:
         rate_3d = config.scanner_slice_rate if variant == "rotating" else config.actuated_rate

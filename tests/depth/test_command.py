@@ -148,3 +148,12 @@ def test_slam2d_maps_the_virtual_scans_like_the_laser(
     assert figures["occupied_precision"] >= 0.9, figures
     assert figures["delta_known_percent"] <= 5.0, figures
     assert figures["occupied_a"] > 50
+
+
+def test_info_lists_the_camera(depth_log: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert _run("info", depth_log, "--no-check", "--json") == 0
+    topics = json.loads(capsys.readouterr().out)["topics"]
+    assert topics[DEPTH]["image"] == {"width": 128, "height": 106, "encoding": "32FC1"}
+    assert topics["/camera/depth/camera_info"]["image"]["encoding"] == "plumb_bob"
+    assert topics[DEPTH]["rate_hz"] == pytest.approx(5.0, rel=1e-3)
+    assert "image" not in topics["/profiler/scan"]
