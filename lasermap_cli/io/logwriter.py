@@ -10,6 +10,7 @@ under a temporary name and renamed when complete (`lasermap_cli.io.atomic`).
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
@@ -21,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from lasermap_cli.errors import ExportError
+from lasermap_cli.errors import ExportError, LogError
 from lasermap_cli.io.atomic import atomic_path
 from lasermap_cli.io.logs import LASER_SCAN, TF_MESSAGE, Log
 from lasermap_cli.io.records import LaserScan
@@ -35,6 +36,7 @@ __all__ = [
     "static_tf_message",
 ]
 
+logger = logging.getLogger(__name__)
 OUTPUT_SUFFIXES = (".bag", ".mcap")
 _TF_MSGDEF_ROS1 = "geometry_msgs/TransformStamped[] transforms\n"
 
@@ -214,13 +216,21 @@ def copy_log(
     """Write ``log``'s messages and the added ones into ``out`` (.bag or .mcap); returns the
     number of messages written. ``first`` are written before everything (e.g. a static tf);
     ``added(topic, t_ns, message)`` is called with each decoded message of the ``watch``
-    topics. Cross-format copies convert ROS 1 ↔ CDR bytes; `ExportError` for a non-ROS topic."""
+    topics. Cross-format copies convert ROS 1 ↔ CDR bytes (`ExportError` for a type that does
+    not convert); topics that hold no ROS messages are left out, warned."""
     if out.resolve() == log.path.resolve():
         raise ExportError(f"output {out} is the input log; name another file")
     store_out, kind = output_typestore(out)
     watched = set(watch)
-    topics = [t for t in log.topics() if log.topics()[t].count]
-    codecs = {t: log.codec(t) for t in topics}
+    codecs: dict[str, tuple[Any, str]] = {}
+    for t, info in log.topics().items():
+        if not info.count:
+            continue
+        try:
+            codecs[t] = log.codec(t)
+        except LogError as err:  # e.g. JSON channels of an MCAP file: not ROS messages
+            logger.warning("not copied: %s", err)
+    topics = list(codecs)
     written = 0
 
     def put(sink: _Sink, message: Added) -> None:

@@ -72,6 +72,15 @@ def test_virtual_pose_adds_its_static_tf_and_writes_mcap(depth_log: Path, tmp_pa
         depth_count = log.topics()[DEPTH].count
     assert T is not None and count == depth_count > 0
     np.testing.assert_allclose(T[:3, 3], [0.15, 0.02, -0.1], atol=1e-9)
+    # and back into a ROS 1 bag: the converted and the added messages of one type share one
+    # definition (a ROS 1 definition generated from ROS 2 types has another MD5: unreadable)
+    back = tmp_path / "back.bag"
+    args = ["--virtual-frame", "profiler", "-o", back]
+    assert _run("depth2scan", out, "--depth-topic", DEPTH, *args) == 0
+    with open_log(back) as log:
+        scans = list(log.scans("/profiler/depth_scan"))
+        assert len(scans) == depth_count == len(list(log.scans("/virtual_laser/depth_scan")))
+        assert log.extrinsic("base_link", "virtual_laser") is not None
 
 
 def test_errors_are_one_line(
