@@ -31,7 +31,8 @@ class DepthCameraConfig(StageConfig):
         0.05,
         ge=0,
         description="a pixel whose depth differs from a neighbour's by more than this fraction "
-        "of its depth is missing (flying pixels at edges; 0: kept)",
+        "of its depth is missing (flying pixels at edges; 0: kept); coarse images need more, "
+        "the floor's depth changing by about pitch/tan(grazing angle) from row to row",
     )
     dark_reflectivity: float = Field(
         0.32, ge=0, le=1, description="surfaces darker than this return no depth (metal: 0.30)"
