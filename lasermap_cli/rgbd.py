@@ -78,6 +78,8 @@ class Depth2ScanResult:
 
 
 def _static(log: Log, target: str, source: str, what: str) -> F64:
+    if target == source:
+        return np.eye(4)
     tf = log.tf() if any(t in log.topics() for t in TF_TOPICS) else None
     if tf is None or not tf.can_transform(target, source):
         raise LogError(

@@ -66,11 +66,13 @@ def _rate(fn: Any, items: list[Any], min_seconds: float) -> dict[str, float]:
         wall = time.perf_counter() - start
         if wall >= min_seconds:
             break
+    cpu = time.process_time() - cpu
     return {
         "frames": done,
         "wall_s": round(wall, 3),
-        "cpu_s": round(time.process_time() - cpu, 3),
-        "frames_per_s": round(done / wall, 1),
+        "cpu_s": round(cpu, 3),
+        "frames_per_s": round(done / wall, 1),  # wall clock: on a shared machine, a floor
+        "frames_per_cpu_s": round(done / cpu, 1),  # this process's CPU time
     }
 
 

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from lasermap_cli.cli import main
-from lasermap_cli.io.images import IMAGE, depth_images
+from lasermap_cli.io.images import CAMERA_INFO, IMAGE, depth_images
 from lasermap_cli.io.logs import open_log
 from lasermap_cli.simulate import SimulatedSurvey
+from tests.depth.test_images import _camera_info
 from tests.io.logs_factory import Entry, header, write_log
 
 DEPTH = "/camera/depth/image_raw"
@@ -86,19 +87,24 @@ def test_virtual_pose_adds_its_static_tf_and_writes_mcap(depth_log: Path, tmp_pa
 def test_errors_are_one_line(
     depth_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    def image(ts: Any) -> Any:
-        return ts.types[IMAGE](
-            header=header(ts, 1.0, "cam"),
-            height=1,
-            width=2,
-            encoding="16UC1",
-            is_bigendian=0,
-            step=4,
-            data=np.zeros(4, np.uint8),
-        )
+    def image_of(encoding: str) -> Any:
+        def image(ts: Any) -> Any:
+            return ts.types[IMAGE](
+                header=header(ts, 1.0, "depth_optical"),
+                height=1,
+                width=2,
+                encoding=encoding,
+                is_bigendian=0,
+                step=4,
+                data=np.zeros(4, np.uint8),
+            )
+
+        return image
 
     bare = write_log(
-        tmp_path / "bare", "mcap-ros2", [Entry("/cam/depth", IMAGE, 1_000_000_000, image)]
+        tmp_path / "bare",
+        "mcap-ros2",
+        [Entry("/cam/depth", IMAGE, 1_000_000_000, image_of("16UC1"))],
     )
     assert _run("depth2scan", bare, "--depth-topic", "/cam/depth", "-o", tmp_path / "o.bag") == 2
     err = capsys.readouterr().err
@@ -111,6 +117,22 @@ def test_errors_are_one_line(
         _run("depth2scan", depth_log, "--depth-topic", DEPTH, *args, "-o", tmp_path / "o.bag") == 2
     )
     assert "not both" in capsys.readouterr().err
+
+    def info(ts: Any) -> Any:
+        return _camera_info(ts, [500.0, 0, 1.0, 0, 500.0, 0.5, 0, 0, 1.0], [])
+
+    rgb = write_log(
+        tmp_path / "rgb",
+        "bag",
+        [
+            Entry("/cam/camera_info", CAMERA_INFO, 1_000_000_000, info),
+            Entry("/cam/depth", IMAGE, 1_000_000_000, image_of("rgb8")),
+        ],
+    )
+    args = ["--virtual-frame", "depth_optical", "-o", tmp_path / "o.bag"]
+    assert _run("depth2scan", rgb, "--depth-topic", "/cam/depth", *args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "encoding 'rgb8' is not depth" in err
     args = ["--virtual-frame", "nowhere"]
     assert (
         _run("depth2scan", depth_log, "--depth-topic", DEPTH, *args, "-o", tmp_path / "o.bag") == 2
