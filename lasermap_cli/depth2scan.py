@@ -14,8 +14,8 @@ bin's near edge, so the wall is drawn closer than it is, by the same amount in e
 2D SLAM reads the corridor as moving with the sensor. ``footprint`` < 1 takes the nearest
 point within that fraction of the bin around its centre ray (the whole bin when that part
 holds none), as a laser beam of that width would: with a 512 px camera and 0.5° bins,
-``footprint`` 0.25 cut the slam2d ATE of a simulated corridor walk from 14.5 to 9.4 cm
-(tests/benchmarks/bench_depth2scan.py). 1 is the paper's rule.
+``footprint`` 0.25 cut the slam2d ATE of simulated corridor walks (3 seeds, wheel odometry)
+from 12–16 cm to 4–8 cm (tests/benchmarks/bench_depth2scan.py). 1 is the paper's rule.
 
 Speed: ``p^v = d · (R ray) + t`` is linear in ``d``, so ``R ray`` is computed once per camera
 and pose, and so is the set of pixels whose ray can meet the band at any depth within range;
