@@ -1,7 +1,8 @@
 """Point cloud files: LAS 1.4 / LAZ, binary PLY, binary PCD and E57, written atomically in chunks.
 
 `write_cloud` and `read_cloud_fields` (`read_cloud`: the cloud only) take a whole cloud;
-`CloudWriter` streams one chunk at a time. The format follows the extension (`CLOUD_FORMATS`).
+`CloudWriter` streams one chunk at a time, `read_point_chunks` reads xyz and time in chunks.
+The format follows the extension (`CLOUD_FORMATS`).
 Besides xyz, ``fields`` picks the attributes written (`CLOUD_FIELDS`: intensity, time, slice,
 beam); extras are further per-point fields (LAS dimensions or extra bytes, PLY/PCD properties,
 E57 colours), and reading returns those a file carries so conversions keep them. Attributes a
@@ -16,7 +17,12 @@ with a class implementing `CloudFormat` (one that cannot append streams through
 
 from __future__ import annotations
 
-from lasermap_cli.io.clouds.api import read_cloud, read_cloud_fields, write_cloud
+from lasermap_cli.io.clouds.api import (
+    read_cloud,
+    read_cloud_fields,
+    read_point_chunks,
+    write_cloud,
+)
 from lasermap_cli.io.clouds.base import CLOUD_FIELDS, DEFAULT_FIELDS, check_cloud
 from lasermap_cli.io.clouds.las import LAS_SCALE, las_intensity_scale
 from lasermap_cli.io.clouds.pcd import PCD_FLOAT32_LIMIT
@@ -35,5 +41,6 @@ __all__ = [
     "las_intensity_scale",
     "read_cloud",
     "read_cloud_fields",
+    "read_point_chunks",
     "write_cloud",
 ]

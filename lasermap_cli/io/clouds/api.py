@@ -1,13 +1,15 @@
-"""Whole clouds in one call: `write_cloud` and `read_cloud_fields`, dispatched by extension."""
+"""Whole clouds in one call (`write_cloud`, `read_cloud_fields`, dispatched by extension), and
+`read_point_chunks`: xyz and time in bounded chunks, for a pass that never holds the cloud."""
 
 from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from numpy.typing import NDArray
 
 from lasermap_cli.cloud import Cloud
@@ -26,7 +28,7 @@ from lasermap_cli.io.clouds.base import (
 )
 from lasermap_cli.io.clouds.registry import FORMATS, cloud_format, known_suffixes
 
-__all__ = ["read_cloud", "read_cloud_fields", "write_cloud"]
+__all__ = ["read_cloud", "read_cloud_fields", "read_point_chunks", "write_cloud"]
 
 logger = logging.getLogger(__name__)
 
@@ -84,6 +86,41 @@ def read_cloud_fields(path: str | os.PathLike[str]) -> tuple[Cloud, Extras]:
     except InputError:
         raise
     except Exception as err:  # library errors (laspy, open3d, libE57) become one line
+        raise InputError(
+            f"{path}: not a readable {suffix.upper()} cloud ({one_line(err)})"
+        ) from err
+
+
+def read_point_chunks(
+    path: str | os.PathLike[str], chunk_points: int = 2_000_000
+) -> Iterator[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """xyz (M, 3) and time (M,) of a cloud file, at most ``chunk_points`` at a time.
+
+    LAS/LAZ are decoded chunk by chunk (memory bounded by the chunk); other formats are read
+    whole and then handed out in slices. Raises `InputError` as `read_cloud_fields` does.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower().lstrip(".")
+    if suffix not in ("las", "laz") or not path.is_file():
+        cloud = read_cloud(path)
+        for start in range(0, len(cloud), max(int(chunk_points), 1)):
+            part = slice(start, start + max(int(chunk_points), 1))
+            yield cloud.xyz[part], cloud.time[part]
+        return
+    import laspy
+
+    try:
+        with laspy.open(path) as reader:
+            has_time = "gps_time" in set(reader.header.point_format.dimension_names)
+            for points in reader.chunk_iterator(max(int(chunk_points), 1)):
+                xyz = np.column_stack(
+                    [np.asarray(points.x), np.asarray(points.y), np.asarray(points.z)]
+                ).astype(np.float64, copy=False)
+                time = np.asarray(points.gps_time, np.float64) if has_time else np.zeros(len(xyz))
+                yield xyz, time
+    except InputError:
+        raise
+    except (OSError, ValueError, laspy.errors.LaspyException) as err:
         raise InputError(
             f"{path}: not a readable {suffix.upper()} cloud ({one_line(err)})"
         ) from err

@@ -24,11 +24,12 @@ from lasermap_cli.io.clouds.base import (
 )
 from lasermap_cli.io.clouds.columns import Layout, from_columns, pack, record_layout, write_records
 
-__all__ = ["PlyFormat"]
+__all__ = ["PLY_TYPES", "PlyFormat", "parse_header"]
 
 logger = logging.getLogger(__name__)
 
-_TYPES = {
+#: PLY property type names (both spellings) -> numpy type codes
+PLY_TYPES = {
     "char": "i1",
     "int8": "i1",
     "uchar": "u1",
@@ -87,14 +88,14 @@ class PlyFormat:
 
     def read(self, path: Path) -> tuple[Cloud, Extras]:
         with path.open("rb") as handle:
-            fmt, elements = _parse_header(handle, path)
+            fmt, elements = parse_header(handle, path)
             if not elements or elements[0][0] != "vertex":
                 raise InputError(f"{path}: PLY file has no leading vertex element")
             _, n, props = elements[0]
             if any(p[1] is not None for p in props):
                 raise InputError(f"{path}: list properties in the vertex element are not supported")
             try:
-                types = [_TYPES[p[2]] for p in props]
+                types = [PLY_TYPES[p[2]] for p in props]
             except KeyError as err:
                 raise InputError(f"{path}: unknown PLY property type {err}") from err
             names = [p[0] for p in props]
@@ -156,7 +157,7 @@ class _PlyChunks:
             handle.close()
 
 
-def _parse_header(handle: BinaryIO, path: Path) -> tuple[str, list[_Element]]:
+def parse_header(handle: BinaryIO, path: Path) -> tuple[str, list[_Element]]:
     """The format word and the elements of a PLY header; ``handle`` is left at the data."""
     if handle.readline().strip() != b"ply":
         raise InputError(f"{path}: not a PLY file (no 'ply' magic)")
