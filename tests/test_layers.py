@@ -21,6 +21,7 @@ DOMAIN = [
     "maps",
     "semirigid",
     "slam2d",
+    "surfels",
     "unwind.py",
     "cloud.py",
     "depth2scan.py",
