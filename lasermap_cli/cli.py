@@ -29,6 +29,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("calibrate", "calibrate", "calibrate"),
     ("refine", "refine", "refine"),
     ("export-map", "export_map", "export_map"),
+    ("surfel-map", "surfel_map", "surfel_map"),
     ("compare-maps", "compare_maps", "compare_maps"),
     ("evaluate", "evaluate", "evaluate"),
     ("batch", "batch", "batch"),
