@@ -9,7 +9,7 @@ Properties, in this order (map frame, metres):
 ``cov_xx cov_xy cov_xz``        float    the points' covariance Σ (population), m²
 ``cov_yy cov_yz cov_zz``
 ``count``                       uint     points in the voxel
-``planarity``                   float    (λ₂ − λ₁) / λ₂ of Σ's eigenvalues λ₁ ≤ λ₂ ≤ λ₃
+``planarity``                   float    (λ₂ − λ₁) / λ₃ of Σ's eigenvalues λ₁ ≤ λ₂ ≤ λ₃
 ``view_mask``                   uint     view-direction bits (`lasermap_cli.surfels.views`:
                                          bit e·8 + a for azimuth sector a of 8, elevation band e
                                          of 4 in sin(elevation), direction surfel → sensor)

@@ -3,12 +3,13 @@
 Each voxel's points are summarised by a normal distribution (mean μ, covariance Σ, the
 population covariance of its points). The normal is the eigenvector of Σ's smallest
 eigenvalue (λ₁ ≤ λ₂ ≤ λ₃), turned towards the sensors that saw it (the sign that makes it
-agree with the sum of the view directions). Planarity (λ₂ − λ₁) / λ₂ is near 1 where the
-normal is well defined (λ₁ ≪ λ₂: a flat patch, also a thin strip of a wall cut by the voxel's
-edge or a few scan lines across a floor, which (λ₂ − λ₁) / λ₃ would call a line) and near 0 for
-a line or a blob (λ₁ ≈ λ₂). Voxels with fewer than ``min_points`` points (isolated returns,
-grazing edges) are left out: three points always lie in a plane (λ₁ = 0), so a surfel needs
-four to say whether it is flat.
+agree with the sum of the view directions). Planarity (λ₂ − λ₁) / λ₃ (the dimensionality
+feature of Demantké et al. 2011, on variances) is near 1 for a flat patch spread over the voxel
+and near 0 for a line or a blob, where the normal means little. A single scan line crossing a
+voxel is such a line: its points span the plane of the line and the ray (range noise), so
+λ₁ ≪ λ₂ and (λ₂ − λ₁) / λ₂ would call it flat while its normal is off by the incidence angle;
+λ₂ ≪ λ₃ gives it away. Voxels with fewer than ``min_points`` points (isolated returns, grazing
+edges) are left out: three points always lie in a plane.
 """
 
 from __future__ import annotations
@@ -84,9 +85,9 @@ def surfels_from_sums(sums: VoxelSums, params: SurfelParams = SurfelParams()) ->
     values, normal = symmetric3_eigen(xx, yy, zz, xy, xz, yz)
     flip = np.einsum("ij,ij->i", normal, s[:, 9:12]) < 0
     normal[flip] *= -1.0
-    middle = values[:, 1]
+    largest = values[:, 2]
     planarity = np.where(
-        middle > 0, (middle - values[:, 0]) / np.where(middle > 0, middle, 1.0), 0.0
+        largest > 0, (values[:, 1] - values[:, 0]) / np.where(largest > 0, largest, 1.0), 0.0
     )
     return SurfelMap(
         voxel_size=sums.voxel_size,

@@ -44,7 +44,7 @@ def test_normals_agree_with_the_true_surfaces(
     # signed: the normal must also face the sensors, as the true one does
     assert np.mean(cosine >= np.cos(np.radians(2.0))) >= 0.95
     assert np.mean(cosine > 0) > 0.999
-    assert np.median(room_surfels.planarity[planar]) > 0.99
+    assert np.median(room_surfels.planarity[planar]) > 0.4  # ≥ 10 random points: not a square
     # corners and edges (two surfaces in a voxel) are less planar
     mixed = ~one_surface & (room_surfels.count >= 10)
     assert np.median(room_surfels.planarity[mixed]) < np.median(room_surfels.planarity[planar])
@@ -105,8 +105,13 @@ def test_planarity_of_a_plane_a_line_and_a_blob() -> None:
     line[:, 1:] += rng.normal(0, 1e-4, (n, 2))
     blob = rng.uniform(0, 0.1, (n, 3))
     origins = np.tile([0.05, 0.05, 1.0], (n, 1))
-    figures = [float(build_surfel_map(p, origins).planarity[0]) for p in (plane, line, blob)]
-    assert figures[0] > 0.99 and figures[1] < 0.2 and figures[2] < 0.5
+    # one scan line across a floor: range noise along the oblique ray spans a plane with it
+    ray = np.array([0.0, np.cos(np.radians(45)), -np.sin(np.radians(45))])
+    scan_line = line + rng.normal(0, 0.005, n)[:, None] * ray
+    figures = [
+        float(build_surfel_map(p, origins).planarity[0]) for p in (plane, line, blob, scan_line)
+    ]
+    assert figures[0] > 0.9 and figures[1] < 0.2 and figures[2] < 0.5 and figures[3] < 0.2
     normal = build_surfel_map(plane, origins).normal[0]
     np.testing.assert_allclose(normal, [0.0, 0.0, 1.0], atol=1e-9)  # up, towards the sensor
     below = build_surfel_map(plane, origins * (1.0, 1.0, -1.0)).normal[0]
