@@ -1,9 +1,14 @@
 """Navigation maps from a surfel map (paper 004, Kläß et al., §5): region growing over the floor.
 
 Exploration of the traversable surface. *Floor surfels* are near-horizontal (normal within
-``max_slope_deg`` of +z, facing up, planarity ≥ ``min_planarity``). Starting from the floor
-under the trajectory (the lowest floor surfel within ``seed_radius`` of a pose, below it), the
-region grows from a surfel to a floor surfel of a 4-neighbouring voxel column when
+``max_slope_deg`` of +z, facing up, planarity ≥ ``min_planarity``) or flat (vertical spread σ_z
+at most ``floor_thickness``: a single scan line across the floor defines no normal; taken as
+horizontal). The region starts from the
+walked path: the carrier stood on the floor, so every voxel column within ``path_radius`` of a
+pose gets a flat virtual floor surfel at the height of the lowest floor surfel within
+``seed_radius`` below that pose (a scanner whose lowest beam points 40° down never sees the
+floor at its feet). From there the region grows from a surfel to a floor surfel of a
+4-neighbouring voxel column when
 
 - the gap between the two surfels' planes, both evaluated at the midpoint of the common voxel
   border (Fig. 4), is at most ``step_height`` (so a step the robot can take, not a hole or a
@@ -57,10 +62,12 @@ class SurfelNavigationParams:
     step_height: float = 0.1
     max_slope_deg: float = 15.0
     min_planarity: float = 0.5
-    seed_radius: float = 0.3
+    floor_thickness: float = 0.01
+    seed_radius: float = 3.0
     seed_depth: float = 2.5
     floor_reach: float = 1.0
     pose_spacing: float = 0.2
+    path_radius: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -88,35 +95,61 @@ def surfel_navigation_map(
     voxel = surfels.voxel_size
     sub = max(int(params.subdivision), 1)
     lo = surfels.index[:, :2].min(axis=0)
+    origin_xy = lo.astype(np.float64) * voxel
     ci, cj = (surfels.index[:, 0] - lo[0]), (surfels.index[:, 1] - lo[1])
     w, h = int(ci.max()) + 1, int(cj.max()) + 1
     col = cj * w + ci
-    order = np.lexsort((surfels.index[:, 2], col))
-    col_start = np.searchsorted(col[order], np.arange(w * h + 1)).astype(np.int64)
-    mean = np.ascontiguousarray(surfels.mean[order])
-    normal = np.ascontiguousarray(surfels.normal[order])
-    half_z = np.minimum(np.sqrt(np.maximum(surfels.covariance[order, 5], 0.0) * 3.0), voxel / 2)
-    floor_ok = (normal[:, 2] >= math.cos(math.radians(params.max_slope_deg))) & (
-        surfels.planarity[order] >= params.min_planarity
-    )
+    cos_slope = math.cos(math.radians(params.max_slope_deg))
+    tilted = (surfels.normal[:, 2] >= cos_slope) & (surfels.planarity >= params.min_planarity)
+    # a voxel crossed by one scan line along the floor has no defined normal, but it is flat
+    flat = np.sqrt(np.maximum(surfels.covariance[:, 5], 0.0)) <= params.floor_thickness
+    floor_ok = tilted | flat
+    surfel_normal = np.where((flat & ~tilted)[:, None], (0.0, 0.0, 1.0), surfels.normal)
+    # the floor under each pose: the lowest floor surfel near it
     poses = _thin_poses(np.asarray(poses_xyz, np.float64).reshape(-1, 3), params.pose_spacing)
-    origin_xy = lo.astype(np.float64) * voxel
-    seeds = _seeds(
+    order = np.lexsort((surfels.index[:, 2], col))
+    pose_floor = _pose_floor(
         poses,
-        col_start,
+        np.searchsorted(col[order], np.arange(w * h + 1)).astype(np.int64),
         w,
         h,
-        mean,
-        floor_ok,
+        np.ascontiguousarray(surfels.mean[order]),
+        floor_ok[order],
         origin_xy,
         voxel,
         params.seed_radius,
         params.seed_depth,
     )
-    if len(seeds) == 0:
+    found = np.isfinite(pose_floor)
+    if not found.any():
         raise StageError(
             "no floor surfel under the trajectory: is the trajectory in the map's frame?"
         )
+    # the walked path is floor: a flat virtual surfel per column it crossed, the region's seeds
+    path_col, path_z = _path_columns(
+        poses[found], pose_floor[found], params.path_radius, origin_xy, voxel, w, h
+    )
+    path_ij = np.column_stack([path_col % w, path_col // w])
+    n_real = len(surfels)
+    col_all = np.r_[col, path_col]
+    index_all = np.vstack(
+        [
+            surfels.index,
+            np.column_stack([path_ij + lo, np.floor(path_z / voxel).astype(np.int64)]),
+        ]
+    )
+    path_mean = np.column_stack([(path_ij + lo + 0.5) * voxel, path_z])
+    path_normal = np.tile([0.0, 0.0, 1.0], (len(path_col), 1))
+    order = np.lexsort((index_all[:, 2], col_all))
+    col_start = np.searchsorted(col_all[order], np.arange(w * h + 1)).astype(np.int64)
+    mean = np.ascontiguousarray(np.vstack([surfels.mean, path_mean])[order])
+    normal = np.ascontiguousarray(np.vstack([surfel_normal, path_normal])[order])
+    covariance = np.vstack([surfels.covariance, np.zeros((len(path_col), 6))])[order]
+    view_mask = np.r_[surfels.view_mask, np.zeros(len(path_col), np.uint32)][order]
+    virtual = order >= n_real
+    half_z = np.minimum(np.sqrt(np.maximum(covariance[:, 5], 0.0) * 3.0), voxel / 2)
+    floor_ok = np.r_[floor_ok, np.ones(len(path_col), bool)][order]
+    seeds = np.flatnonzero(virtual)
     reached, border = _grow(
         seeds,
         col_start,
@@ -132,7 +165,7 @@ def surfel_navigation_map(
         params.robot_height,
     )
     data = np.full((h * sub, w * sub), UNKNOWN, np.int8)
-    order_col = col[order]
+    order_col = col_all[order]
     _fill_columns(data, order_col[reached], w, sub, FREE)
     floor_col = np.full(w * h, np.inf)
     np.minimum.at(floor_col, order_col[reached], mean[reached, 2])
@@ -141,10 +174,11 @@ def surfel_navigation_map(
     in_band = (
         np.isfinite(band_floor)
         & ~reached
+        & ~virtual
         & (mean[:, 2] + half_z > band_floor + params.step_height)
         & (mean[:, 2] - half_z <= band_floor + params.robot_height)
     )
-    back_seen = _back_viewed(normal, surfels.view_mask[order])
+    back_seen = _back_viewed(normal, view_mask)
     _resolve_border(
         data,
         np.flatnonzero(border),
@@ -163,9 +197,9 @@ def surfel_navigation_map(
     obstacles = np.flatnonzero(in_band)
     _mark_footprints(
         data,
-        surfels.covariance[order][obstacles],
+        covariance[obstacles],
         mean[obstacles],
-        surfels.index[order][obstacles],
+        index_all[order][obstacles],
         lo,
         voxel,
         sub,
@@ -175,7 +209,7 @@ def surfel_navigation_map(
         resolution=voxel / sub,
         origin=(float(origin_xy[0]), float(origin_xy[1])),
         floor_height=float(np.median(mean[reached, 2])),
-        reached=int(reached.sum()),
+        reached=int((reached & ~virtual).sum()),
         border=int(border.sum()),
     )
 
@@ -219,7 +253,7 @@ def _plane_z(mean: F64, normal: F64, s: int, x: float, y: float) -> float:
 
 
 @njit(cache=True, nogil=True)
-def _seeds(
+def _pose_floor(
     poses: F64,
     col_start: I64,
     w: int,
@@ -230,25 +264,49 @@ def _seeds(
     voxel: float,
     radius: float,
     depth: float,
-) -> I64:
-    """Per pose, the lowest floor surfel within ``radius`` and ``depth`` below it."""
-    out = np.full(len(poses), -1, np.int64)
+) -> F64:
+    """Per pose, the height of the lowest floor surfel within ``radius`` and ``depth`` below it
+    (NaN where none)."""
+    out = np.full(len(poses), np.nan)
     r = math.ceil(radius / voxel)
     for p in range(len(poses)):
         pi = math.floor((poses[p, 0] - origin_xy[0]) / voxel)
         pj = math.floor((poses[p, 1] - origin_xy[1]) / voxel)
-        best, best_z = -1, np.inf
-        for i in range(pi - r, pi + r + 1):
-            for j in range(pj - r, pj + r + 1):
-                if i < 0 or j < 0 or i >= w or j >= h:
+        best_z = np.inf
+        for i in range(max(pi - r, 0), min(pi + r + 1, w)):
+            for j in range(max(pj - r, 0), min(pj + r + 1, h)):
+                if (i - pi) ** 2 + (j - pj) ** 2 > r * r:
                     continue
                 c = j * w + i
                 for s in range(col_start[c], col_start[c + 1]):
                     z = mean[s, 2]
                     if floor_ok[s] and poses[p, 2] - depth <= z < poses[p, 2] and z < best_z:
-                        best, best_z = s, z
-        out[p] = best
-    return np.unique(out[out >= 0])
+                        best_z = z
+        if best_z < np.inf:
+            out[p] = best_z
+    return out
+
+
+def _path_columns(
+    poses: F64, floor: F64, radius: float, origin_xy: F64, voxel: float, w: int, h: int
+) -> tuple[I64, F64]:
+    """The columns within ``radius`` of the poses (at least each pose's own) and the floor
+    height there (the lowest of the poses that cross it)."""
+    r = max(math.ceil(radius / voxel), 0)
+    di, dj = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1))
+    near = (di * voxel) ** 2 + (dj * voxel) ** 2 <= radius**2 + 1e-12
+    di, dj = di[near], dj[near]
+    pi = np.floor((poses[:, 0] - origin_xy[0]) / voxel).astype(np.int64)
+    pj = np.floor((poses[:, 1] - origin_xy[1]) / voxel).astype(np.int64)
+    i = (pi[:, None] + di[None, :]).reshape(-1)
+    j = (pj[:, None] + dj[None, :]).reshape(-1)
+    z = np.repeat(floor, len(di))
+    inside = (i >= 0) & (i < w) & (j >= 0) & (j < h)
+    cols = j[inside] * w + i[inside]
+    unique, inverse = np.unique(cols, return_inverse=True)
+    lowest = np.full(len(unique), np.inf)
+    np.minimum.at(lowest, inverse, z[inside])
+    return unique.astype(np.int64), lowest
 
 
 @njit(cache=True, nogil=True)
