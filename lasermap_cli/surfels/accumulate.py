@@ -11,13 +11,15 @@ the voxels, never the points. Keys pack the three voxel indices into one int64 (
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from lasermap_cli.errors import InputError
-from lasermap_cli.surfels.views import view_bits
+from lasermap_cli.surfels.views import AZIMUTH_BINS, ELEVATION_BINS
 
 __all__ = [
     "SUM_COLUMNS",
@@ -95,31 +97,13 @@ class VoxelSums:
         ijk = np.floor(points / voxel_size).astype(np.int64)
         keys = voxel_keys(ijk)
         order = np.argsort(keys, kind="stable")
-        keys, ijk = keys[order], ijk[order]
-        q = points[order] - (ijk + 0.5) * voxel_size
-        view = origins[order] - points[order]
-        view /= np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-12)
-        values = np.column_stack(
-            [
-                q,
-                q[:, 0] * q[:, 0],
-                q[:, 0] * q[:, 1],
-                q[:, 0] * q[:, 2],
-                q[:, 1] * q[:, 1],
-                q[:, 1] * q[:, 2],
-                q[:, 2] * q[:, 2],
-                view,
-            ]
-        )
-        starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
+        sorted_keys = keys[order]
+        starts = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
+        sums = np.zeros((len(starts), len(SUM_COLUMNS)))
+        views = np.zeros(len(starts), np.uint32)
         counts = np.diff(np.r_[starts, len(keys)]).astype(np.int64)
-        return cls(
-            voxel_size,
-            keys[starts],
-            counts,
-            np.add.reduceat(values, starts, axis=0),
-            np.bitwise_or.reduceat(view_bits(view), starts).astype(np.uint32),
-        )
+        _run_sums(points, origins, order, starts, ijk[order[starts]], voxel_size, sums, views)
+        return cls(voxel_size, sorted_keys[starts], counts, sums, views)
 
     def merge(self, other: VoxelSums) -> VoxelSums:
         """The sums of both (disjoint sets of points): counts and sums add, view bits OR."""
@@ -188,3 +172,54 @@ class SurfelAccumulator:
         if self._pending:
             self._merged = combine([self._merged, *self._pending])
             self._pending, self._pending_voxels = [], 0
+
+
+@njit(cache=True, nogil=True)
+def _run_sums(
+    points: F64,
+    origins: F64,
+    order: I64,
+    starts: I64,
+    run_ijk: I64,
+    voxel: float,
+    sums: F64,
+    views: NDArray[np.uint32],
+) -> None:
+    """Fill ``sums`` (`SUM_COLUMNS`) and ``views`` of each run of points (``order`` sorted by
+    voxel, runs beginning at ``starts``): one pass, no per-point temporaries. The view bit is
+    `views.view_bits`'s (tested against it)."""
+    n = len(order)
+    two_pi = 2.0 * math.pi
+    for r in range(len(starts)):
+        end = starts[r + 1] if r + 1 < len(starts) else n
+        cx = (run_ijk[r, 0] + 0.5) * voxel
+        cy = (run_ijk[r, 1] + 0.5) * voxel
+        cz = (run_ijk[r, 2] + 0.5) * voxel
+        mask = np.uint32(0)
+        for k in range(starts[r], end):
+            p = order[k]
+            qx, qy, qz = points[p, 0] - cx, points[p, 1] - cy, points[p, 2] - cz
+            sums[r, 0] += qx
+            sums[r, 1] += qy
+            sums[r, 2] += qz
+            sums[r, 3] += qx * qx
+            sums[r, 4] += qx * qy
+            sums[r, 5] += qx * qz
+            sums[r, 6] += qy * qy
+            sums[r, 7] += qy * qz
+            sums[r, 8] += qz * qz
+            vx = origins[p, 0] - points[p, 0]
+            vy = origins[p, 1] - points[p, 1]
+            vz = origins[p, 2] - points[p, 2]
+            norm = max(math.sqrt(vx * vx + vy * vy + vz * vz), 1e-12)
+            vx, vy, vz = vx / norm, vy / norm, vz / norm
+            sums[r, 9] += vx
+            sums[r, 10] += vy
+            sums[r, 11] += vz
+            azimuth = math.atan2(vy, vx)
+            if azimuth < 0.0:
+                azimuth += two_pi
+            a = min(int(azimuth * (AZIMUTH_BINS / two_pi)), AZIMUTH_BINS - 1)
+            e = min(max(int((vz + 1.0) * (ELEVATION_BINS / 2.0)), 0), ELEVATION_BINS - 1)
+            mask |= np.uint32(1) << np.uint32(e * AZIMUTH_BINS + a)
+        views[r] = mask

@@ -143,3 +143,24 @@ def test_accumulator_refuses_bad_input() -> None:
         SurfelAccumulator(0.0)
     with pytest.raises(InputError, match="sensor origins"):
         SurfelAccumulator(0.1).add(np.zeros((3, 3)), np.zeros((2, 3)))
+
+
+def test_the_compiled_sums_match_numpy() -> None:
+    """`VoxelSums.of_points` (one compiled pass) against the sums and `view_bits` in numpy."""
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-0.5, 0.5, (5000, 3))
+    origins = points + rng.normal(size=(5000, 3))
+    origins[:10] = points[:10] + np.array([1.0, 0.0, 0.0])  # azimuth 0 exactly, elevation 0
+    sums = VoxelSums.of_points(points, origins, 0.1)
+    ijk = np.floor(points / 0.1).astype(np.int64)
+    keys = voxel_keys(ijk)
+    at = np.searchsorted(sums.keys, keys)
+    q = points - (ijk + 0.5) * 0.1
+    view = (origins - points) / np.linalg.norm(origins - points, axis=1, keepdims=True)
+    expected_views = np.zeros(len(sums), np.uint32)
+    np.bitwise_or.at(expected_views, at, view_bits(view))
+    np.testing.assert_array_equal(sums.views, expected_views)
+    np.testing.assert_array_equal(sums.counts, np.bincount(at, minlength=len(sums)))
+    for column, values in ((0, q[:, 0]), (5, q[:, 0] * q[:, 2]), (11, view[:, 2])):
+        expected = np.bincount(at, weights=values, minlength=len(sums))
+        np.testing.assert_allclose(sums.sums[:, column], expected, rtol=1e-12, atol=1e-15)
