@@ -139,7 +139,7 @@ def make_surfel_map(
         "points": acc.points,
         "voxels": len(acc.sums),
         "surfels": len(surfels),
-        "planar_share": round(float(np.mean(surfels.planarity >= 0.9)), 4),
+        "planarity_0.5_share": round(float(np.mean(surfels.planarity >= 0.5)), 4),
         "accumulate_s": round(accumulated, 3),
         "build_s": round(built, 3),
     }

@@ -122,6 +122,10 @@ def test_empty_cloud_and_foreign_times(
     write_cloud(other, Cloud(room.points[:1000], room.time[:1000] + 86_400.0, *_zeros(1000)))
     code, _, err = run(["surfel-map", str(other), "-t", traj], capsys)
     assert code == 4 and "outside the trajectory" in _single_error(err)
+    broken = tmp_path / "broken.laz"
+    broken.write_bytes(b"LASF" + bytes(300))
+    code, _, err = run(["surfel-map", str(broken), "-t", traj], capsys)
+    assert code == 4 and "not a readable LAZ cloud" in _single_error(err)
     assert not list(tmp_path.glob("*surfels*"))
 
 
