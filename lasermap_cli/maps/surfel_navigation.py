@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -92,31 +93,18 @@ def surfel_navigation_map(
     map frame); `StageError` when no floor lies under the trajectory."""
     if len(surfels) == 0:
         raise StageError("the surfel map is empty: no navigation map")
-    voxel = surfels.voxel_size
-    sub = max(int(params.subdivision), 1)
-    lo = surfels.index[:, :2].min(axis=0)
-    origin_xy = lo.astype(np.float64) * voxel
-    ci, cj = (surfels.index[:, 0] - lo[0]), (surfels.index[:, 1] - lo[1])
-    w, h = int(ci.max()) + 1, int(cj.max()) + 1
-    col = cj * w + ci
-    cos_slope = math.cos(math.radians(params.max_slope_deg))
-    tilted = (surfels.normal[:, 2] >= cos_slope) & (surfels.planarity >= params.min_planarity)
-    # a voxel crossed by one scan line along the floor has no defined normal, but it is flat
-    flat = np.sqrt(np.maximum(surfels.covariance[:, 5], 0.0)) <= params.floor_thickness
-    floor_ok = tilted | flat
-    surfel_normal = np.where((flat & ~tilted)[:, None], (0.0, 0.0, 1.0), surfels.normal)
-    # the floor under each pose: the lowest floor surfel near it
+    floor_ok, normal = _floor_candidates(surfels, params)
+    real = _Columns.of(surfels, normal, floor_ok)
     poses = _thin_poses(np.asarray(poses_xyz, np.float64).reshape(-1, 3), params.pose_spacing)
-    order = np.lexsort((surfels.index[:, 2], col))
     pose_floor = _pose_floor(
         poses,
-        np.searchsorted(col[order], np.arange(w * h + 1)).astype(np.int64),
-        w,
-        h,
-        np.ascontiguousarray(surfels.mean[order]),
-        floor_ok[order],
-        origin_xy,
-        voxel,
+        real.col_start,
+        real.w,
+        real.h,
+        real.mean,
+        real.floor_ok,
+        real.origin_xy,
+        real.voxel,
         params.seed_radius,
         params.seed_depth,
     )
@@ -125,93 +113,198 @@ def surfel_navigation_map(
         raise StageError(
             "no floor surfel under the trajectory: is the trajectory in the map's frame?"
         )
-    # the walked path is floor: a flat virtual surfel per column it crossed, the region's seeds
-    path_col, path_z = _path_columns(
-        poses[found], pose_floor[found], params.path_radius, origin_xy, voxel, w, h
-    )
-    path_ij = np.column_stack([path_col % w, path_col // w])
-    n_real = len(surfels)
-    col_all = np.r_[col, path_col]
-    index_all = np.vstack(
-        [
-            surfels.index,
-            np.column_stack([path_ij + lo, np.floor(path_z / voxel).astype(np.int64)]),
-        ]
-    )
-    path_mean = np.column_stack([(path_ij + lo + 0.5) * voxel, path_z])
-    path_normal = np.tile([0.0, 0.0, 1.0], (len(path_col), 1))
-    order = np.lexsort((index_all[:, 2], col_all))
-    col_start = np.searchsorted(col_all[order], np.arange(w * h + 1)).astype(np.int64)
-    mean = np.ascontiguousarray(np.vstack([surfels.mean, path_mean])[order])
-    normal = np.ascontiguousarray(np.vstack([surfel_normal, path_normal])[order])
-    covariance = np.vstack([surfels.covariance, np.zeros((len(path_col), 6))])[order]
-    view_mask = np.r_[surfels.view_mask, np.zeros(len(path_col), np.uint32)][order]
-    virtual = order >= n_real
-    half_z = np.minimum(np.sqrt(np.maximum(covariance[:, 5], 0.0) * 3.0), voxel / 2)
-    floor_ok = np.r_[floor_ok, np.ones(len(path_col), bool)][order]
-    seeds = np.flatnonzero(virtual)
+    cols = real.with_path(poses[found], pose_floor[found], params.path_radius)
     reached, border = _grow(
-        seeds,
-        col_start,
-        w,
-        h,
-        mean,
-        normal,
-        half_z,
-        floor_ok,
-        origin_xy,
-        voxel,
+        np.flatnonzero(cols.virtual),
+        cols.col_start,
+        cols.w,
+        cols.h,
+        cols.mean,
+        cols.normal,
+        cols.half_z,
+        cols.floor_ok,
+        cols.origin_xy,
+        cols.voxel,
         params.step_height,
         params.robot_height,
     )
-    data = np.full((h * sub, w * sub), UNKNOWN, np.int8)
-    order_col = col_all[order]
-    _fill_columns(data, order_col[reached], w, sub, FREE)
-    floor_col = np.full(w * h, np.inf)
-    np.minimum.at(floor_col, order_col[reached], mean[reached, 2])
-    floor_col = _reach_floor(floor_col.reshape(h, w), params.floor_reach / voxel).reshape(-1)
-    band_floor = floor_col[order_col]
+    sub = max(int(params.subdivision), 1)
+    return SurfelNavigationMap(
+        data=_rasterise(cols, reached, border, params, sub),
+        resolution=cols.voxel / sub,
+        origin=(float(cols.origin_xy[0]), float(cols.origin_xy[1])),
+        floor_height=float(np.median(cols.mean[reached, 2])),
+        reached=int((reached & ~cols.virtual).sum()),
+        border=int(border.sum()),
+    )
+
+
+def _floor_candidates(
+    surfels: SurfelMap, params: SurfelNavigationParams
+) -> tuple[NDArray[np.bool_], F64]:
+    """Which surfels may be floor, and the normals the region uses (flat ones: +z)."""
+    cos_slope = math.cos(math.radians(params.max_slope_deg))
+    tilted = (surfels.normal[:, 2] >= cos_slope) & (surfels.planarity >= params.min_planarity)
+    # a voxel crossed by one scan line along the floor has no defined normal, but it is flat
+    flat = np.sqrt(np.maximum(surfels.covariance[:, 5], 0.0)) <= params.floor_thickness
+    normal = np.where((flat & ~tilted)[:, None], (0.0, 0.0, 1.0), surfels.normal)
+    return tilted | flat, normal
+
+
+@dataclass(frozen=True)
+class _Columns:
+    """Surfels sorted by voxel column (then height): column c = j·w + i holds the surfels
+    ``col_start[c]:col_start[c + 1]``; ``virtual`` marks the walked path's floor surfels."""
+
+    voxel: float
+    lo: I64  # (2,) voxel index of column (0, 0)
+    w: int
+    h: int
+    col_start: I64
+    col: I64
+    index: I64
+    mean: F64
+    normal: F64
+    covariance: F64
+    view_mask: NDArray[np.uint32]
+    floor_ok: NDArray[np.bool_]
+    virtual: NDArray[np.bool_]
+
+    @property
+    def origin_xy(self) -> F64:
+        return np.asarray(self.lo, np.float64) * self.voxel
+
+    @property
+    def half_z(self) -> F64:
+        """Half the vertical extent of each surfel: √(3σ_zz), at most half a voxel."""
+        return np.minimum(np.sqrt(np.maximum(self.covariance[:, 5], 0.0) * 3.0), self.voxel / 2)
+
+    @classmethod
+    def of(cls, surfels: SurfelMap, normal: F64, floor_ok: NDArray[np.bool_]) -> _Columns:
+        lo = surfels.index[:, :2].min(axis=0)
+        ij = surfels.index[:, :2] - lo
+        w, h = int(ij[:, 0].max()) + 1, int(ij[:, 1].max()) + 1
+        return cls._sorted(
+            surfels.voxel_size,
+            lo,
+            w,
+            h,
+            ij[:, 1] * w + ij[:, 0],
+            surfels.index,
+            surfels.mean,
+            normal,
+            surfels.covariance,
+            surfels.view_mask,
+            floor_ok,
+            np.zeros(len(surfels), bool),
+        )
+
+    @classmethod
+    def _sorted(
+        cls,
+        voxel: float,
+        lo: I64,
+        w: int,
+        h: int,
+        col: I64,
+        index: I64,
+        *columns: NDArray[Any],
+    ) -> _Columns:
+        order = np.lexsort((index[:, 2], col))
+        mean, normal, covariance, view_mask, floor_ok, virtual = (
+            np.ascontiguousarray(c[order]) for c in columns
+        )
+        return cls(
+            voxel,
+            lo,
+            w,
+            h,
+            np.searchsorted(col[order], np.arange(w * h + 1)).astype(np.int64),
+            col[order],
+            index[order],
+            mean,
+            normal,
+            covariance,
+            view_mask,
+            floor_ok,
+            virtual,
+        )
+
+    def with_path(self, poses: F64, floor: F64, radius: float) -> _Columns:
+        """These surfels and a flat virtual floor surfel in every column within ``radius`` of a
+        pose, at the pose's ``floor`` height: the carrier walked there."""
+        path_col, path_z = _path_columns(
+            poses, floor, radius, self.origin_xy, self.voxel, self.w, self.h
+        )
+        n = len(path_col)
+        ij = np.column_stack([path_col % self.w, path_col // self.w]) + self.lo
+        index = np.column_stack([ij, np.floor(path_z / self.voxel).astype(np.int64)])
+        return self._sorted(
+            self.voxel,
+            self.lo,
+            self.w,
+            self.h,
+            np.r_[self.col, path_col],
+            np.vstack([self.index, index]),
+            np.vstack([self.mean, np.column_stack([(ij + 0.5) * self.voxel, path_z])]),
+            np.vstack([self.normal, np.tile([0.0, 0.0, 1.0], (n, 1))]),
+            np.vstack([self.covariance, np.zeros((n, 6))]),
+            np.r_[self.view_mask, np.zeros(n, np.uint32)],
+            np.r_[self.floor_ok, np.ones(n, bool)],
+            np.r_[self.virtual, np.ones(n, bool)],
+        )
+
+
+def _rasterise(
+    cols: _Columns,
+    reached: NDArray[np.bool_],
+    border: NDArray[np.bool_],
+    params: SurfelNavigationParams,
+    sub: int,
+) -> NDArray[np.int8]:
+    """The (H, W) states: reached columns free, border columns per cell, band surfels occupied
+    (module docstring)."""
+    data = np.full((cols.h * sub, cols.w * sub), UNKNOWN, np.int8)
+    _fill_columns(data, cols.col[reached], cols.w, sub, FREE)
+    floor_col = np.full(cols.w * cols.h, np.inf)
+    np.minimum.at(floor_col, cols.col[reached], cols.mean[reached, 2])
+    reach = params.floor_reach / cols.voxel
+    floor_col = _reach_floor(floor_col.reshape(cols.h, cols.w), reach).reshape(-1)
+    band_floor = floor_col[cols.col]
+    z, half_z = cols.mean[:, 2], cols.half_z
     in_band = (
         np.isfinite(band_floor)
         & ~reached
-        & ~virtual
-        & (mean[:, 2] + half_z > band_floor + params.step_height)
-        & (mean[:, 2] - half_z <= band_floor + params.robot_height)
+        & ~cols.virtual
+        & (z + half_z > band_floor + params.step_height)
+        & (z - half_z <= band_floor + params.robot_height)
     )
-    back_seen = _back_viewed(normal, view_mask)
     _resolve_border(
         data,
         np.flatnonzero(border),
-        col_start,
-        w,
+        cols.col_start,
+        cols.w,
         sub,
-        mean,
-        normal,
+        cols.mean,
+        cols.normal,
         half_z,
-        back_seen,
-        origin_xy,
-        voxel,
+        _back_viewed(cols.normal, cols.view_mask),
+        cols.origin_xy,
+        cols.voxel,
         params.step_height,
         params.robot_height,
     )
     obstacles = np.flatnonzero(in_band)
     _mark_footprints(
         data,
-        covariance[obstacles],
-        mean[obstacles],
-        index_all[order][obstacles],
-        lo,
-        voxel,
+        cols.covariance[obstacles],
+        cols.mean[obstacles],
+        cols.index[obstacles],
+        cols.lo,
+        cols.voxel,
         sub,
     )
-    return SurfelNavigationMap(
-        data=data,
-        resolution=voxel / sub,
-        origin=(float(origin_xy[0]), float(origin_xy[1])),
-        floor_height=float(np.median(mean[reached, 2])),
-        reached=int((reached & ~virtual).sum()),
-        border=int(border.sum()),
-    )
+    return data
 
 
 def _thin_poses(poses: F64, spacing: float) -> F64:
