@@ -54,6 +54,7 @@ class SurfelInputs:
     trajectory: Path
     rig: Path | None
     output: Path
+    points: int | None  # from a LAS/LAZ header (for a progress bar); None for other formats
 
 
 def surfel_inputs(
@@ -92,7 +93,21 @@ def surfel_inputs(
     for what, path in (("trajectory", trajectory), ("rig", rig)):
         if path is not None and not path.is_file():
             raise InputError(f"{what} file not found: {path}")
-    return SurfelInputs(cloud, trajectory, rig, output or default_output)
+    return SurfelInputs(cloud, trajectory, rig, output or default_output, _point_count(cloud))
+
+
+def _point_count(path: Path) -> int | None:
+    """The point count a LAS/LAZ header states (None elsewhere, or where it cannot be read:
+    the pass itself reports a broken file)."""
+    if path.suffix.lower() not in (".las", ".laz"):
+        return None
+    import laspy
+
+    try:
+        with laspy.open(path) as reader:
+            return int(reader.header.point_count)
+    except (OSError, ValueError, laspy.errors.LaspyException):
+        return None
 
 
 def make_surfel_map(

@@ -73,21 +73,24 @@ def surfel_map(
         lasermap surfel-map survey_out -o survey_out/surfels.ply --nav-map survey_out/nav_surfels
     """
     from lasermap_cli.maps.surfel_navigation import SurfelNavigationParams
+    from lasermap_cli.progress import progress_bar
     from lasermap_cli.surfel_map import make_surfel_map, surfel_inputs
     from lasermap_cli.surfels import SurfelParams
 
     inputs = surfel_inputs(source, output=output, trajectory=trajectory, rig=rig)
-    summary = make_surfel_map(
-        inputs,
-        SurfelParams(voxel_size=voxel, min_points=min_points),
-        nav_stem=nav_map,
-        nav_params=SurfelNavigationParams(
-            subdivision=subdivision,
-            robot_height=robot_height,
-            step_height=step_height,
-            max_slope_deg=max_slope,
-        ),
-    )
+    with progress_bar("surfels", inputs.points, "points") as advance:
+        summary = make_surfel_map(
+            inputs,
+            SurfelParams(voxel_size=voxel, min_points=min_points),
+            nav_stem=nav_map,
+            nav_params=SurfelNavigationParams(
+                subdivision=subdivision,
+                robot_height=robot_height,
+                step_height=step_height,
+                max_slope_deg=max_slope,
+            ),
+            progress=advance,
+        )
     typer.echo(
         f"wrote {summary['surfels']:,} surfels of {summary['points']:,} points to "
         f"{summary['output']} in {summary['build_s']:.1f} s"
