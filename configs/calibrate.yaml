@@ -4,7 +4,8 @@
 # a file naming only some keys overrides just those.
 
 # --- what is estimated
-parameters: [x, y, z, roll, pitch, yaw, lean]  # add time_offset for separately clocked sensors
+parameters: [x, y, z, roll, pitch, yaw]  # add time_offset for separately clocked sensors and
+                         # lean for a walking carrier that stood still for a while (≥ 3 s)
                          # deltas to the prior: the mount's x y z (m) and roll pitch yaw (deg
                          # about the base axes), the sensor's time_offset (s, added to its
                          # stamps), the carrier's forward lean at full gait (deg: a walker leans
@@ -19,7 +20,8 @@ hold_weak: true          # false: optimise every parameter asked for, observable
 
 # --- the entropy (closest-point RQE, Sheehan et al. 2012)
 sigmas: [0.2, 0.08, 0.03, 0.015]  # kernel σ schedule, coarse to fine, m
-translation_sigma_max: 0.05       # translations/time offset join only at σ ≤ this, m
+translation_sigma_max: 0.05       # translations join only at σ ≤ this, m (rotations, the lean
+                                  # and the time offset from the first σ)
 radius_factor: 3.0       # pair search radius in σ
 min_dt: 1.0              # least time between the two points of a pair, s (about one sweep, so a
                          # point meets other passes over its surface, not its own scan line)

@@ -26,13 +26,19 @@ first steps are small (1 cm, 0.5°: the ``direc`` matrix, in scaled units) and b
 
 Weak directions: parameters the entropy cannot see (a shift that moves the whole cloud, e.g.
 the height of a scanner on a rig that only yaws) leave the objective flat; Powell would wander
-along them. When a parameter joins the optimisation (rotations at the first, coarsest σ;
-translations and the time offset once σ ≤ 5 cm, after the rotation is fixed: a few cm of shift
-are invisible through a 20 cm kernel), the curvature of H along it (central differences of one
-Powell step) is compared with the largest curvature of its kind (translations with
-translations, rotations with rotations); parameters below ``weak_ratio`` of it are held at
-their prior and reported as unobservable. (Measured: on the simulated backpack walk the
+along them. When a parameter joins the optimisation (rotations, the lean and the time offset
+at the first, coarsest σ; translations once σ ≤ 5 cm, after the rotation is fixed: a few cm of
+shift are invisible through a 20 cm kernel), the curvature of H along it (central differences of
+one Powell step) is compared with the largest curvature of its kind (translations with
+translations, rotations and the lean with rotations); parameters below ``weak_ratio`` of it are
+held at their prior and reported as unobservable. (Measured: on the simulated backpack walk the
 scanner's height has ~0.2 % of the curvature of x and y, i.e. the entropy cannot see it.)
+
+The time offset turns the cloud by the carrier's turn rate × δ, an error that grows with range
+as a rotation's does, so it joins with the rotations: joined later, the mount's yaw had already
+taken up the turns' smear at the coarse σ (measured on three 30 s walks with 8–30 ms offsets and
+the true trajectory: errors of 0.8–16 ms and up to 1.1° of yaw; joining with the rotations,
+≤ 0.2 ms and ≤ 0.08°).
 """
 
 from __future__ import annotations
@@ -436,9 +442,9 @@ class CalibrationParams:
     """Plain parameters of `calibrate_mount` (the stage builds them from `CalibrateConfig`).
 
     parameters: which of `MOUNT_PARAMETERS` to estimate; sigmas: the coarse-to-fine kernel
-    schedule in metres (radius = ``radius_factor``·σ); translation_sigma_max: translations and
-    the time offset join only at stages with σ ≤ this (a few cm of shift cannot be seen through
-    a 20 cm kernel; rotations, whose errors grow with range, are fixed first); min_dt: least
+    schedule in metres (radius = ``radius_factor``·σ); translation_sigma_max: translations join
+    only at stages with σ ≤ this (a few cm of shift cannot be seen through a 20 cm kernel;
+    rotations, the lean and the time offset, whose errors grow with range, are fixed first); min_dt: least
     time difference of a pair (s, about one scanner sweep); query_voxel / max_queries: the
     fixed query set (one per voxel of the prior cloud); max_neighbours: pairs kept per query;
     reference_voxel_factor: the reference set keeps one point per (factor·σ voxel, min_dt
@@ -450,7 +456,7 @@ class CalibrationParams:
     weak-direction test; max_evaluations: the budget of entropy evaluations.
     """
 
-    parameters: tuple[str, ...] = ("x", "y", "z", "roll", "pitch", "yaw", "lean")
+    parameters: tuple[str, ...] = ("x", "y", "z", "roll", "pitch", "yaw")
     sigmas: tuple[float, ...] = (0.2, 0.08, 0.03, 0.015)
     translation_sigma_max: float = 0.05
     radius_factor: float = 3.0
@@ -547,7 +553,7 @@ def calibrate_mount(
 
     def enters(name: str, sigma: float) -> bool:
         kind = MOUNT_PARAMETERS[name][0]
-        return kind == "rotation" or sigma <= translation_sigma_max or sigma == finest
+        return kind in ("rotation", "time") or sigma <= translation_sigma_max or sigma == finest
 
     curvature: dict[str, float] = {}
     held: list[str] = []

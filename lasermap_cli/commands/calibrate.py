@@ -40,8 +40,9 @@ def calibrate(
         None,
         "--params",
         help="Comma-separated parameters: x,y,z,roll,pitch,yaw (the mount), time_offset "
-        "(the sensor's clock), lean (the walking carrier's forward lean); default: all but "
-        "time_offset, those the survey cannot observe held at the prior.",
+        "(the sensor's clock), lean (a walking carrier's forward lean: needs a few seconds "
+        "of standing still); default: the mount's six. Those the survey cannot observe are "
+        "held at the prior.",
     ),
     scanner_topic: str | None = typer.Option(
         None, help="PointCloud2 (or actuated LaserScan) topic of the 3D sensor (default: detected)."

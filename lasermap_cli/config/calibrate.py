@@ -15,7 +15,7 @@ class CalibrateConfig(StageConfig):
     """Rényi-quadratic-entropy calibration of the 3D sensor's mount (Powell, coarse to fine)."""
 
     parameters: list[str] = Field(
-        default_factory=lambda: ["x", "y", "z", "roll", "pitch", "yaw", "lean"],
+        default_factory=lambda: ["x", "y", "z", "roll", "pitch", "yaw"],
         description="parameters to estimate: the mount's x y z roll pitch yaw, the sensor's "
         "time_offset, the carrier's lean while walking (weakly observable ones are held)",
     )
@@ -24,7 +24,7 @@ class CalibrateConfig(StageConfig):
         description="kernel σ schedule, coarse to fine, m",
     )
     translation_sigma_max: float = Field(
-        0.05, gt=0, description="translations/time offset are optimised only at σ ≤ this, m"
+        0.05, gt=0, description="translations are optimised only at σ ≤ this, m"
     )
     radius_factor: float = Field(3.0, gt=0, description="pair search radius in σ")
     min_dt: float = Field(

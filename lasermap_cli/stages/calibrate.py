@@ -45,6 +45,8 @@ logger = logging.getLogger(__name__)
 F64 = NDArray[np.float64]
 #: fewest pool points a calibration is attempted with
 MIN_POOL = 1000
+#: gait strength below which the carrier counts as standing (report only)
+STANDING = 0.2
 
 
 def run(ctx: StageContext) -> Section:
@@ -144,12 +146,27 @@ def calibrate(
         "calibration_wall_s": summary["wall_s"],
         "outputs": [out.name, png.name],
     }
+    section["carrier"] = _carrier_section(prior, result, prior_lean)
     if laser_result is not None:
         section["laser_link"] = laser_result.summary()
     if axis_scores is not None:
         assert isinstance(calibrated.motion, JointMotion)
         section["axis"] = {"detected": list(calibrated.motion.axis), "entropy": axis_scores}
     return section
+
+
+def _carrier_section(problem: MountProblem, result: CalibrationResult, prior: float) -> Section:
+    """What the survey says about the carrier's lean: the share of the pool recorded standing
+    (what tells a lean from the mount's pitch) and whether the lean was estimated."""
+    standing = float(np.mean(problem.gait < STANDING)) if problem.gait is not None else 0.0
+    state = (
+        "estimated" if "lean" in result.free else "held" if "lean" in result.held else "not asked"
+    )
+    return {
+        "standing_share": round(standing, 4),
+        "lean": state,
+        "lean_deg": round(prior + result.lean_deg, 4),
+    }
 
 
 def _laser_link_free(scanner: ResolvedScanner) -> bool:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,10 @@ BAD_RIGS = [
     ),
     ("sensors:\n  lidar:\n    frame: velodyne\n", r"rig\.yaml:2: unknown sensor role 'lidar'"),
     (
+        "carrier_lean_deg: 45\nsensors: {}\n",
+        r"rig\.yaml:1: 'carrier_lean_deg': .*less than or equal to 10",
+    ),
+    (
         "sensors:\n  actuated:\n    frame: rot_base\n    joint_axis: [0, 0, 0]\n",
         r"rig\.yaml:2: sensors\.actuated: joint_axis must not be zero",
     ),
@@ -52,6 +57,17 @@ def test_bad_rig_files_name_file_line_and_key(tmp_path: Path, text: str, message
     with pytest.raises(ConfigError, match=message) as caught:
         read_rig(path)
     assert "\n" not in str(caught.value)
+
+
+def test_the_carrier_lean_round_trips_and_is_left_out_when_zero(tmp_path: Path) -> None:
+    path = tmp_path / "rig.yaml"
+    path.write_text("carrier_lean_deg: 0.75\nsensors:\n  scanner:\n    frame: velodyne\n")
+    rig = read_rig(path)
+    assert rig.carrier_lean_deg == 0.75
+    write_rig(tmp_path / "again.yaml", rig)
+    assert read_rig(tmp_path / "again.yaml") == rig
+    write_rig(tmp_path / "level.yaml", replace(rig, carrier_lean_deg=0.0))
+    assert "carrier_lean_deg" not in (tmp_path / "level.yaml").read_text()
 
 
 def test_actuated_entry_round_trips(tmp_path: Path) -> None:
