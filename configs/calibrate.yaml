@@ -39,3 +39,11 @@ max_rounds: 4            # pair searches per σ at most
 move_tolerance: 0.2      # repeat a σ with fresh pairs while a round moves points > this·σ
 max_evaluations: 3000    # entropy evaluations in all
 seed: 0                  # seed of the random choices (pool, queries, pairs)
+
+# --- the profiler's mount against the scanner's surfaces (point-to-plane Gauss-Newton)
+profiler: false          # fit its roll, pitch and height; each is held at the prior when its
+                         # standard error is above 0.05° / 5 mm (vertical walls cannot show them).
+                         # Experimental: right on sloped synthetic rooms, not yet on the simulated
+                         # building (0.4° / 3 cm off with the true trajectory); a planar
+                         # trajectory's missing sway (±1.5°) swamps it
+profiler_scans: 400      # profiler scans the fit uses, evenly over the survey

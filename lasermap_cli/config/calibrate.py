@@ -58,6 +58,13 @@ class CalibrateConfig(StageConfig):
         1_500_000, ge=1000, description="scanner points (random subset) the calibration uses"
     )
     seed: int = Field(0, description="seed of the random choices (pool, queries, pairs)")
+    profiler: bool = Field(
+        False,
+        description="also fit the profiler's roll, pitch and height against the scanner's "
+        "surfaces (held where the survey cannot show them, e.g. only vertical walls); "
+        "experimental: needs a 6-DoF trajectory (OUT/trajectory.tum) and sloped surfaces",
+    )
+    profiler_scans: int = Field(400, ge=10, description="profiler scans the fit uses (evenly)")
 
     @field_validator("parameters")
     @classmethod

@@ -24,6 +24,12 @@ from lasermap_cli.calibration.pool import (
     mount_problem,
     sample_pool,
 )
+from lasermap_cli.calibration.profiler import (
+    PROFILER_PARAMETERS,
+    ProfilerFit,
+    ProfilerFitParams,
+    fit_profiler_mount,
+)
 from lasermap_cli.config.base import params_from
 from lasermap_cli.config.calibrate import CalibrateConfig
 from lasermap_cli.config.gating import GatingConfig
@@ -32,7 +38,13 @@ from lasermap_cli.geometry.trajectory import Trajectory
 from lasermap_cli.io.atomic import check_output_file, staged_outputs
 from lasermap_cli.io.logs import open_log
 from lasermap_cli.io.rig import SensorMount, write_rig
-from lasermap_cli.io.sensors import JointMotion, ResolvedScanner, SensorOptions, resolve_sensors
+from lasermap_cli.io.sensors import (
+    JointMotion,
+    ResolvedProfiler,
+    ResolvedScanner,
+    SensorOptions,
+    resolve_sensors,
+)
 from lasermap_cli.io.trajectories import read_tum
 from lasermap_cli.pipeline import ProgressFactory, Section, StageContext
 from lasermap_cli.semirigid.gait import with_carrier_lean
@@ -127,12 +139,21 @@ def calibrate(
             link = laser_link_problem(pool, calibrated, traj, time_margin=margin)
             laser_result = calibrate_mount(link, laser_params, progress=advance)
             calibrated = _with_laser_link(calibrated, laser_result.T_final)
+    lean = prior_lean + result.lean_deg
     rig_out = replace(
-        resolved.rig().with_sensor(calibrated.role, calibrated.mount),
-        carrier_lean_deg=prior_lean + result.lean_deg,
+        resolved.rig().with_sensor(calibrated.role, calibrated.mount), carrier_lean_deg=lean
     )
-    png = out.parent / "calibrate.png"
     final = mount_problem(pool, calibrated, traj, time_margin=margin)
+    profiler_report: Section | None = None
+    if config.profiler and resolved.profiler is not None and resolved.profiler.source != "base":
+        leaned = with_carrier_lean(traj, result.lean_deg)
+        fit = _fit_profiler(log, resolved.profiler, leaned, final, config)
+        if fit is not None:
+            profiler_report = {"topic": resolved.profiler.topic, **fit.summary()}
+            if len(fit.held) < len(PROFILER_PARAMETERS):
+                mount = resolved.profiler.mount.with_matrix(fit.T_final)
+                rig_out = rig_out.with_sensor("profiler", mount)
+    png = out.parent / "calibrate.png"
     with staged_outputs(out.parent) as stage:  # the rig and its figure appear together
         write_rig(stage / out.name, rig_out, header=_header(log, result, laser_result))
         results = [result, *([laser_result] if laser_result else [])]
@@ -147,12 +168,47 @@ def calibrate(
         "outputs": [out.name, png.name],
     }
     section["carrier"] = _carrier_section(prior, result, prior_lean)
+    if profiler_report is not None:
+        section["profiler"] = profiler_report
     if laser_result is not None:
         section["laser_link"] = laser_result.summary()
     if axis_scores is not None:
         assert isinstance(calibrated.motion, JointMotion)
         section["axis"] = {"detected": list(calibrated.motion.axis), "entropy": axis_scores}
     return section
+
+
+def _fit_profiler(
+    log: Path,
+    profiler: ResolvedProfiler,
+    trajectory: Trajectory,
+    scanner_cloud: MountProblem,
+    config: CalibrateConfig,
+) -> ProfilerFit | None:
+    """The profiler's roll, pitch and height against the calibrated scanner cloud, from
+    ``config.profiler_scans`` scans spread over the trajectory (None: no scan inside it)."""
+    step = max(1, profiler.messages // config.profiler_scans)
+    xyz: list[F64] = []
+    times: list[F64] = []
+    with open_log(log) as opened:
+        for k, scan in enumerate(opened.scans(profiler.topic)):
+            t = scan.beam_times[scan.valid] + profiler.mount.time_offset
+            if k % step or not len(t) or t[0] < trajectory.start or t[-1] > trajectory.end:
+                continue
+            xy = scan.points()
+            xyz.append(np.column_stack([xy, np.zeros(len(xy))]))
+            times.append(t)
+    if not xyz:
+        return None
+    reference = map_points(scanner_cloud, {})
+    return fit_profiler_mount(
+        np.concatenate(xyz),
+        np.concatenate(times),
+        trajectory,
+        profiler.mount.T_base_sensor,
+        reference,
+        ProfilerFitParams(seed=config.seed),
+    )
 
 
 def _carrier_section(problem: MountProblem, result: CalibrationResult, prior: float) -> Section:

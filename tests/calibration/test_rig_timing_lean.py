@@ -77,8 +77,13 @@ def test_a_survey_that_hardly_stands_holds_the_lean(tmp_path: Path) -> None:
     log, planar, _ = _survey(tmp_path / "log", seed=6, duration=30.0, stand_time=1.0)
     rig = tmp_path / "out" / "rig.yaml"
     params = ["x", "y", "roll", "pitch", "yaw", "lean"]
-    section = calibrate(log, planar, rig, load_config(CalibrateConfig, parameters=params))
+    config = load_config(CalibrateConfig, parameters=params, profiler=True)
+    section = calibrate(log, planar, rig, config)
     assert "lean" in section["held_at_prior"] and section["carrier"]["lean"] == "held"
+    # the profiler's fit (asked for) ran and reports how well the survey shows each parameter
+    profiler = section["profiler"]
+    assert profiler["topic"] == "/profiler/scan" and profiler["pairs"] > 1000
+    assert set(profiler["standard_error"]) == {"roll", "pitch", "z"}
     assert section["carrier"]["standing_share"] < 0.1
     assert read_rig(rig).carrier_lean_deg == 0.0
 
