@@ -62,6 +62,13 @@ def simulate(
         help="The 3D sensor's stamps run ahead of the profiler's by this, s (default 0).",
         rich_help_panel="Rig options",
     ),
+    hard_cases: bool = typer.Option(
+        False,
+        "--hard-cases",
+        help="Add partitions below the ceiling, glass panels (no return), a railing and open "
+        "doors to the building (what 2D maps from a 3D cloud get wrong).",
+        rich_help_panel="Walk options",
+    ),
     depth_camera: bool = typer.Option(
         False,
         "--depth-camera",
@@ -133,6 +140,7 @@ def simulate(
         profiler_tilt_deg=_pair(profiler_tilt, "--profiler-tilt"),
         scanner_clock_offset=scanner_clock_offset,
         depth_camera=camera,
+        hard_cases=hard_cases or None,
     )
     with stage_clock() as clock:
         rate_3d = config.scanner_slice_rate if variant == "rotating" else config.actuated_rate

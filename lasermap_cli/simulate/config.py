@@ -129,6 +129,13 @@ class SurveyConfig(StageConfig):
         None, description="a depth camera on the rig (Image + CameraInfo topics), or none"
     )
 
+    # the scene (off by default: the logs without it stay byte-identical)
+    hard_cases: bool = Field(
+        False,
+        description="add partitions below the ceiling, glass panels (no return), a railing of "
+        "thin bars and open doors to the building",
+    )
+
     # imperfections
     dropout: float = Field(0.01, ge=0, lt=1, description="fraction of returns randomly missing")
     outliers: float = Field(0.001, ge=0, lt=1, description="fraction of spurious short returns")

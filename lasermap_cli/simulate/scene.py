@@ -8,6 +8,9 @@ once (numpy broadcasting, no Python loop over rays):
 - vertical cylinders: centre, radius and z range (pillars, table legs);
 - people: vertical cylinders with a top cap whose centre moves with time.
 
+Faces of material ``GLASS`` are part of the scene (its mesh, its truth) but no ray stops on
+them: a glass or black panel from which a lidar gets no return.
+
 Each chunk is first culled against the 2D bounding boxes of the primitives (the rays' reach
 is bounded by the floor and the highest ceiling), so the cost grows with what is nearby.
 """
@@ -21,13 +24,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["MATERIAL_REFLECTIVITY", "Hits", "Scene", "building_floor"]
+from lasermap_cli.io.grids import OccupancyGrid
+
+__all__ = ["GLASS", "MATERIAL_REFLECTIVITY", "Hits", "Scene", "building_floor"]
 
 F64 = NDArray[np.float64]
 
-# material id -> diffuse reflectivity (0..1): wall, floor, ceiling, wood, metal, concrete, person
-MATERIAL_REFLECTIVITY = np.array([0.80, 0.35, 0.90, 0.55, 0.30, 0.60, 0.45])
-WALL, FLOOR, CEILING, WOOD, METAL, CONCRETE, PERSON = range(7)
+# material id -> diffuse reflectivity (0..1): wall, floor, ceiling, wood, metal, concrete, person,
+# glass (never hit: rays pass through it)
+MATERIAL_REFLECTIVITY = np.array([0.80, 0.35, 0.90, 0.55, 0.30, 0.60, 0.45, 0.0])
+WALL, FLOOR, CEILING, WOOD, METAL, CONCRETE, PERSON, GLASS = range(8)
 _EPS = 1e-9
 _T_MIN = 0.02  # rays start 2 cm in front of the sensor
 
@@ -196,7 +202,8 @@ class Scene:
         z = o[:, None, 2] + t * d[:, None, 2]
         zr = self.wall_z[idx]
         valid = (
-            (np.abs(denom) > _EPS)
+            (self.wall_material[idx] != GLASS)[None, :]
+            & (np.abs(denom) > _EPS)
             & (t > _T_MIN)
             & (s >= 0.0)
             & (s <= 1.0)
@@ -387,6 +394,74 @@ class Scene:
             )
         return np.concatenate(verts), np.concatenate(tris).astype(np.int64)
 
+    # -- truth for scoring maps ------------------------------------------------------------
+    def surface_points(self, spacing: float = 0.02) -> F64:
+        """(N, 3) points on every static surface, about ``spacing`` m apart (glass included):
+        the true scene that 3D maps are scored against."""
+        out: list[F64] = []
+        for a, b, (z0, z1) in zip(self.wall_a, self.wall_b, self.wall_z, strict=True):
+            u = np.linspace(0.0, 1.0, max(int(np.hypot(*(b - a)) / spacing), 1) + 1)
+            z = np.linspace(z0, z1, max(int((z1 - z0) / spacing), 1) + 1)
+            uu, zz = np.meshgrid(u, z)
+            xy = a + uu.reshape(-1, 1) * (b - a)
+            out.append(np.column_stack([xy, zz.reshape(-1)]))
+        for c, h, yaw, z in zip(
+            self.rect_center, self.rect_half, self.rect_yaw, self.rect_z, strict=True
+        ):
+            u = np.linspace(-h[0], h[0], max(int(2 * h[0] / spacing), 1) + 1)
+            v = np.linspace(-h[1], h[1], max(int(2 * h[1] / spacing), 1) + 1)
+            gu, gv = np.meshgrid(u, v)
+            ru, rv = gu.reshape(-1), gv.reshape(-1)
+            cy, sy = np.cos(yaw), np.sin(yaw)
+            xy = c + np.column_stack([ru * cy - rv * sy, ru * sy + rv * cy])
+            out.append(np.column_stack([xy, np.full(len(xy), z)]))
+        for c, r, (z0, z1) in zip(self.cyl_center, self.cyl_radius, self.cyl_z, strict=True):
+            ang = np.linspace(0.0, 2 * np.pi, max(int(2 * np.pi * r / spacing), 8), endpoint=False)
+            z = np.linspace(z0, z1, max(int((z1 - z0) / spacing), 1) + 1)
+            ga, gz = np.meshgrid(ang, z)
+            aa = ga.reshape(-1)
+            out.append(
+                np.column_stack([c[0] + r * np.cos(aa), c[1] + r * np.sin(aa), gz.reshape(-1)])
+            )
+        return np.concatenate(out)
+
+    def band_truth(
+        self,
+        lo: tuple[float, float],
+        hi: tuple[float, float],
+        resolution: float,
+        z0: float,
+        z1: float,
+        seeds_xy: F64,
+    ) -> OccupancyGrid:
+        """The true 2D map of the robot's height band ``(z0, z1]`` over the rectangle ``lo`` …
+        ``hi``: a cell is occupied where a static surface (glass too) lies in the band, free
+        where it can be reached from a cell of ``seeds_xy`` (the walked path) without crossing
+        an occupied cell, unknown elsewhere (behind walls, outside the building). Why: the
+        navigation maps are scored against what a robot of that height could really do."""
+        from scipy.ndimage import label
+
+        origin = np.floor(np.asarray(lo, np.float64) / resolution) * resolution
+        w, h = (
+            np.ceil((np.asarray(hi, np.float64) - origin) / resolution).astype(int) + 1
+        ).tolist()
+        p = self.surface_points(spacing=resolution / 3)
+        band = p[(p[:, 2] > z0) & (p[:, 2] <= z1)]
+        # horizontal surfaces in the band are filled in full; vertical ones sampled above
+        ij = np.floor((band[:, :2] - origin) / resolution).astype(np.int64)
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+        occupied = np.zeros((h, w), bool)
+        occupied[ij[ok, 1], ij[ok, 0]] = True
+        labels, _ = label(~occupied)
+        seeds = np.floor((np.asarray(seeds_xy, np.float64) - origin) / resolution).astype(np.int64)
+        ok = (seeds[:, 0] >= 0) & (seeds[:, 0] < w) & (seeds[:, 1] >= 0) & (seeds[:, 1] < h)
+        reach = np.unique(labels[seeds[ok, 1], seeds[ok, 0]])
+        free = np.isin(labels, reach[reach > 0])
+        data = np.full((h, w), -1, np.int8)
+        data[free] = 0
+        data[occupied] = 100
+        return OccupancyGrid(data, float(resolution), (float(origin[0]), float(origin[1]), 0.0))
+
 
 # ---------------------------------------------------------------------------------------
 # The building: an office wing with a ring corridor around a core split by a cross
@@ -464,9 +539,42 @@ class _Builder:
         self.cyls.append((cx, cy, radius, 0.0, height, CONCRETE))
 
 
-def building_floor(people: Callable[[F64], F64] | None = None) -> Scene:
-    """The fixed test building (≈48 × 24 m): see ``ROUTES`` in `motion` for the walks in it."""
+def _hard_cases(bld: _Builder) -> None:
+    """What makes 2D maps from a 3D cloud go wrong, in the atrium (6 m ceiling) and at the
+    south rooms' doors, where the walks pass: partitions that stop far below the ceiling (a beam
+    passes over them), glass panels (no return: beams pass through), a railing of thin bars and
+    open doors (a thin leaf standing in the room)."""
+    # partitions: 2.2 m with a door opening (its leaf open 70°), 1.2 m and 1.8 m free-standing
+    bld.wall((41.0, 4.5), (41.0, 7.0), 0.0, 2.2)
+    bld.wall((41.0, 8.0), (41.0, 10.5), 0.0, 2.2)
+    leaf = np.deg2rad(70.0)
+    bld.box(41.0 + 0.45 * np.cos(leaf), 8.0 - 0.45 * np.sin(leaf), 0.9, 0.04, 2.0, yaw=-leaf)
+    bld.wall((44.0, 14.5), (46.5, 14.5), 0.0, 1.2)
+    bld.wall((32.0, 7.0), (32.0, 9.0), 0.0, 1.8)
+    # glass panels: one beside the atrium walk, one closing a south room's door
+    bld.wall((31.0, 16.0), (33.5, 16.0), 0.0, 2.2, GLASS)
+    bld.wall((14.0, 7.0), (15.0, 7.0), 0.0, 2.2, GLASS)
+    # a railing: 2 cm bars every 0.15 m up to a 5 cm handrail at 0.95–1.0 m
+    for x in np.arange(36.0, 40.0 + 1e-9, 0.15):
+        bld.cyls.append((float(x), 17.0, 0.01, 0.0, 0.95, METAL))
+    bld.box(38.0, 17.0, 4.0, 0.05, 0.05, material=METAL, z0=0.95)
+    # open doors: leaves swung into the south rooms at 100° and 60°
+    for hinge_x, angle in ((25.5, 100.0), (4.0, 60.0)):
+        a = np.deg2rad(angle)
+        bld.box(
+            hinge_x - 0.45 * np.cos(a), 7.0 - 0.45 * np.sin(a), 0.9, 0.04, 2.0, yaw=a, material=WOOD
+        )
+
+
+def building_floor(
+    people: Callable[[F64], F64] | None = None, *, hard_cases: bool = False
+) -> Scene:
+    """The fixed test building (≈48 × 24 m): see ``ROUTES`` in `motion` for the walks in it.
+    ``hard_cases`` adds partitions, glass, a railing and open doors (`_hard_cases`); off, the
+    building is the one every committed survey was made in."""
     bld = _Builder()
+    if hard_cases:
+        _hard_cases(bld)
     # outline: west x=0, south y=0, north y=24; the atrium's east wall is slanted (≈14°)
     bld.wall((0, 0), (30, 0))
     bld.wall((30, 0), (42, 0), 0.0, ATRIUM_Z)

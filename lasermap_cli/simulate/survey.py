@@ -237,7 +237,12 @@ def simulate_survey(
         ),
         clearance=PEOPLE_CLEARANCE,
     )
-    scene = _move_scene(building_floor(people.centres if config.people > 0 else None), x0, y0, yaw0)
+    scene = _move_scene(
+        building_floor(people.centres if config.people > 0 else None, hard_cases=config.hard_cases),
+        x0,
+        y0,
+        yaw0,
+    )
 
     level_rig = true_rig(config.variant, config)
     third_role = "actuated" if config.variant == "actuated" else "scanner"

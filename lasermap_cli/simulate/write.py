@@ -614,8 +614,9 @@ def write_survey(
 
 
 def _unset_optional(survey: SimulatedSurvey) -> set[str]:
-    """Optional sensors left out of survey.json when off, so that it reads as before them."""
-    return {"depth_camera"} if survey.config.depth_camera is None else set()
+    """Options left out of survey.json when off, so that it reads as before them."""
+    unset = {"depth_camera"} if survey.config.depth_camera is None else set()
+    return unset | ({"hard_cases"} if not survey.config.hard_cases else set())
 
 
 def write_ground_truth(survey: SimulatedSurvey, out_dir: str | os.PathLike[str]) -> None:
