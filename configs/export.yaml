@@ -33,6 +33,18 @@ max_floor_step: 0.15     # a cell's local floor may differ from the global one b
 floor_window: 5          # sliding window (cells, square) of the local floor minimum
 occupancy_min_points: 2  # points in the height band that make a cell an obstacle
 occupancy_rays: true     # free space along the sensor rays projected into the plane (needs poses)
+follow_floor: false      # grow the floor cell by cell (steps <= step_height): ramps and low steps stay floor
+
+# --- floor and ceiling height grids (floor.pgm/.yaml, ceiling.pgm/.yaml: 16-bit PGM, 1 mm a level)
+floor_ceiling: false     # write them (the `--floor-ceiling` option)
+ceiling_threshold: null  # ceiling = lowest surface more than this above the floor, m; null: robot_height
+
+# --- 3D occupancy (occupancy3d.bt for OctoMap tools, occupancy3d.npz, occupancy3d_occupied.ply)
+occupancy3d: false       # write it (the `--occupancy3d` option; needs the trajectory)
+occupancy3d_resolution: 0.1  # voxel edge, m
+occupancy3d_max_range: 30.0  # rays longer than this are cut there and end without a hit, m
+occupancy3d_free_margin: 0.1  # a ray frees voxels up to this short of its point (grazing beams), m
+occupancy3d_max_voxels: 400000000  # a larger dense grid is refused (4 bytes a voxel): coarsen it
 
 # --- trajectory
 trajectory_format: none  # none | tum | kitti: also write the survey trajectory in this format

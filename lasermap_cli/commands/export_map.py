@@ -1,5 +1,6 @@
 """``lasermap export-map``: a survey's cloud (or any cloud file) to LAS/LAZ, PLY, PCD or E57,
-with optional filters, dynamic-point removal, a navigation map and a KITTI/TUM trajectory."""
+with optional filters, dynamic-point removal, a navigation map, floor/ceiling grids, a 3D
+occupancy grid and a KITTI/TUM trajectory."""
 
 from __future__ import annotations
 
@@ -85,6 +86,40 @@ def export_map(
         help="Highest step the robot drives over, m.",
         rich_help_panel="Navigation map",
     ),
+    follow_floor: bool | None = typer.Option(
+        None,
+        "--follow-floor/--flat-floor",
+        help="Grow the navigation map's floor cell by cell (ramps, steps up to --step-height).",
+        rich_help_panel="Navigation map",
+    ),
+    floor_ceiling: bool | None = typer.Option(
+        None,
+        "--floor-ceiling/--no-floor-ceiling",
+        help="Also write OUT/floor.pgm/.yaml and OUT/ceiling.pgm/.yaml: per cell the floor height "
+        "and the lowest surface above the robot (16-bit PGM, z = height_offset + (v-1)·"
+        "height_scale from the YAML, v = 0 unknown).",
+        rich_help_panel="Floor and ceiling",
+    ),
+    occupancy3d: bool | None = typer.Option(
+        None,
+        "--occupancy3d/--no-occupancy3d",
+        help="Also write the 3D occupancy grid by ray casting every point from the scanner: "
+        "OUT/occupancy3d.bt (OctoMap), .npz (state −1/0/1, log_odds, origin, resolution) and "
+        "occupancy3d_occupied.ply (occupied voxel centres); needs the trajectory.",
+        rich_help_panel="3D occupancy",
+    ),
+    voxel3d: float | None = typer.Option(
+        None,
+        "--voxel3d",
+        help="3D occupancy voxel edge, m (default 0.1).",
+        rich_help_panel="3D occupancy",
+    ),
+    max_range3d: float | None = typer.Option(
+        None,
+        "--max-range3d",
+        help="3D occupancy: rays are cut here and end without a hit, m (default 30).",
+        rich_help_panel="3D occupancy",
+    ),
     trajectory_format: str | None = typer.Option(
         None,
         "--trajectory-format",
@@ -111,12 +146,17 @@ def export_map(
     ),
 ) -> None:
     """Export a survey's cloud (or any cloud file) to LAS/LAZ, PLY, PCD or E57; optionally filter
-    it, remove moving people, and write a navigation map and a KITTI trajectory.
+    it, remove moving people, and write a navigation map, floor/ceiling grids, a 3D occupancy
+    grid and a KITTI trajectory.
 
     LAS/LAZ are LAS 1.4 point format 6: gps_time = log time, point source id = slice mod 65536,
-    0.1 mm coordinate scale. Example:
+    0.1 mm coordinate scale. The 3D occupancy is OctoMap's inverse sensor model (a hit +0.85,
+    a pass −0.41 log-odds) summed over every ray, in one streaming pass over the cloud file
+    (before the filters). Examples:
 
         lasermap export-map survey_out --format ply --voxel 0.02 --occupancy --trajectory-format kitti
+
+        lasermap export-map survey_out --occupancy3d --voxel3d 0.1 --floor-ceiling
     """
     from lasermap_cli.config.base import load_config
     from lasermap_cli.config.export import ExportConfig
@@ -153,6 +193,11 @@ def export_map(
         occupancy_resolution=resolution,
         robot_height=robot_height,
         step_height=step_height,
+        follow_floor=follow_floor,
+        floor_ceiling=floor_ceiling,
+        occupancy3d=occupancy3d,
+        occupancy3d_resolution=voxel3d,
+        occupancy3d_max_range=max_range3d,
         trajectory_format=trajectory_format,
     )
 
@@ -175,6 +220,15 @@ def export_map(
     typer.echo(line)
     if "occupancy" in summary:
         typer.echo(f"wrote navigation map {summary['occupancy']['yaml']}")
+    if "floor_ceiling" in summary:
+        grids = summary["floor_ceiling"]
+        typer.echo(f"wrote floor and ceiling grids {grids['floor']}, {grids['ceiling']}")
+    if "occupancy3d" in summary:
+        o3 = summary["occupancy3d"]
+        typer.echo(
+            f"wrote 3D occupancy {o3['bt']} ({o3['occupied']:,} occupied, {o3['free']:,} free "
+            f"voxels of {o3['resolution']:g} m)"
+        )
     if "trajectory" in summary:
         typer.echo(f"wrote trajectory {summary['trajectory']['path']}")
     for warning in summary["warnings"]:

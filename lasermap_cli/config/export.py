@@ -62,6 +62,26 @@ class ExportConfig(StageConfig):
     occupancy_rays: bool = Field(
         True, description="free space along sensor rays projected into the plane (needs poses)"
     )
+    follow_floor: bool = Field(
+        False, description="grow the floor cell by cell (ramps, low steps) for the map"
+    )
+    # floor and ceiling grids (paper 001)
+    floor_ceiling: bool = Field(False, description="also write floor and ceiling height grids")
+    ceiling_threshold: float | None = Field(
+        None, gt=0, description="ceiling: lowest surface this far above the floor, m; null: robot"
+    )
+    # 3D occupancy (OctoMap .bt, .npz, PLY of occupied voxel centres)
+    occupancy3d: bool = Field(False, description="also write the 3D occupancy grid (needs poses)")
+    occupancy3d_resolution: float = Field(0.1, gt=0, description="voxel edge, m")
+    occupancy3d_max_range: float = Field(
+        30.0, gt=0, description="rays are cut here and end without a hit, m"
+    )
+    occupancy3d_free_margin: float = Field(
+        0.1, ge=0, description="a ray frees space up to this short of its point, m"
+    )
+    occupancy3d_max_voxels: int = Field(
+        400_000_000, ge=1000, description="refuse a dense grid larger than this (4 B a voxel)"
+    )
     # trajectory
     trajectory_format: Literal["none", "tum", "kitti"] = Field(
         "none", description="also write the survey trajectory in this format"

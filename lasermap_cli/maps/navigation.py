@@ -17,6 +17,11 @@ the global floor: a sliding-window floor grid, as in floor/ceiling height maps. 
 under a table whose top is above the robot's height stays navigable, a table top below it is an
 obstacle, and a ceiling never enters the band. The global floor height is the densest 2 cm bin
 of the per-cell minimum heights (the floor dominates the lowest points of an indoor survey).
+
+With ``follow_floor`` the floor of a cell is its own lowest point wherever that joins the
+floor through neighbours no more than ``step_height`` apart (`floor_ceiling.grow_floor`), so a
+ramp or a floor of several low steps is followed instead of being cut at ``max_floor_step``;
+the sliding window fills the cells it does not reach.
 """
 
 from __future__ import annotations
@@ -38,8 +43,8 @@ UNKNOWN, FREE, OCCUPIED = -1, 0, 100
 @dataclass(frozen=True)
 class NavigationParams:
     """The robot and the floor (see the module docstring): cell size, heights and tolerances in
-    metres, ``floor_height`` None to estimate it, the floor window in cells, and the fewest band
-    points that make an obstacle."""
+    metres, ``floor_height`` None to estimate it, the floor window in cells, the fewest band
+    points that make an obstacle, and whether the floor is grown cell by cell (a ramp)."""
 
     resolution: float = 0.05
     robot_height: float = 1.0
@@ -49,6 +54,7 @@ class NavigationParams:
     max_floor_step: float = 0.15
     floor_window: int = 5
     min_points: int = 2
+    follow_floor: bool = False
 
 
 @dataclass(frozen=True)
@@ -137,6 +143,14 @@ def navigation_map(
     np.minimum.at(cell_min, flat[near], z[near])
     window = minimum_filter(cell_min.reshape(h, w), size=max(int(floor_window), 1), mode="nearest")
     local_floor = np.where(np.isfinite(window), window, floor).reshape(-1)
+    if params.follow_floor:
+        from lasermap_cli.maps.floor_ceiling import grow_floor
+
+        lowest = np.full(w * h, np.inf)
+        np.minimum.at(lowest, flat[inside], z[inside])
+        seeds = np.isfinite(lowest) & (np.abs(lowest - floor) <= floor_tolerance)
+        grown = grow_floor(lowest.reshape(h, w), seeds.reshape(h, w), step_height).reshape(-1)
+        local_floor = np.where(np.isfinite(grown), grown, local_floor)
     point_floor = local_floor[np.where(inside, flat, 0)]
     rel = z - point_floor
     band = inside & (rel > step_height) & (rel <= robot_height)

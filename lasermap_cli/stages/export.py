@@ -1,6 +1,11 @@
 """Stage export: a survey's cloud (or any cloud file) to LAS/LAZ, PLY, PCD or E57, with
-optional filters, dynamic-point removal, the navigation map and a KITTI/TUM trajectory; the
-pipeline's export stage writes the navigation map (``occupancy.pgm/.yaml/.png``)."""
+optional filters, dynamic-point removal, the navigation map, the floor and ceiling grids, the
+3D occupancy grid and a KITTI/TUM trajectory; the pipeline's export stage writes the
+navigation map (``occupancy.pgm/.yaml/.png``).
+
+The 3D occupancy grid is built first, in its own pass over the cloud file chunk by chunk
+(memory: the chunk and the voxel grid, not the cloud); it does not see the export's filters.
+"""
 
 from __future__ import annotations
 
@@ -17,14 +22,25 @@ from lasermap_cli.cloud import Cloud
 from lasermap_cli.config.base import params_from
 from lasermap_cli.config.export import ExportConfig
 from lasermap_cli.errors import ExportError, InputError
+from lasermap_cli.geometry.origins import sensor_origins
 from lasermap_cli.geometry.trajectory import Trajectory
 from lasermap_cli.io.atomic import atomic_path, staged_outputs
-from lasermap_cli.io.clouds import check_cloud, cloud_format, read_cloud_fields, write_cloud
+from lasermap_cli.io.clouds import (
+    check_cloud,
+    cloud_format,
+    read_cloud_fields,
+    read_point_chunks,
+    write_cloud,
+)
 from lasermap_cli.io.grids import OccupancyGrid, write_map_server, write_png_preview
+from lasermap_cli.io.height_grids import write_height_grid
 from lasermap_cli.io.rig import read_rig
 from lasermap_cli.io.trajectories import read_tum, write_kitti, write_tum
+from lasermap_cli.io.voxels import write_octomap, write_voxel_centres, write_voxels_npz
 from lasermap_cli.maps import filters
+from lasermap_cli.maps.floor_ceiling import FloorCeilingParams, floor_ceiling
 from lasermap_cli.maps.navigation import NavigationParams, navigation_map
+from lasermap_cli.maps.occupancy3d import Occupancy3dParams, VoxelAccumulator
 from lasermap_cli.pipeline import ProgressFactory, Section, StageContext
 from lasermap_cli.progress import progress_bar
 
@@ -74,8 +90,9 @@ def export(
     stage, whose cloud is already OUT/cloud.laz). Writes the cloud to ``output`` (default:
     OUT/map.<format> for a folder, the input's stem with the new extension for a file), and
     when asked the navigation map (``occupancy_stem``.pgm/.yaml/.png, default OUT/occupancy)
-    and the trajectory (OUT/trajectory_kitti.txt + times, or OUT/trajectory_export.tum). Every
-    file is written atomically.
+    and the trajectory (OUT/trajectory_kitti.txt + times, or OUT/trajectory_export.tum), the
+    floor and ceiling grids (OUT/floor.pgm/.yaml, OUT/ceiling.pgm/.yaml) and the 3D occupancy
+    (OUT/occupancy3d.bt/.npz, OUT/occupancy3d_occupied.ply). Every file is written atomically.
     """
     make_bar = progress or progress_bar
     if source.is_dir():
@@ -96,6 +113,12 @@ def export(
     warnings: list[str] = []
     summary: Section = {"input": str(cloud_path), "output": str(output), "format": fmt}
     started = time.perf_counter()
+    poses = None
+    if config.occupancy3d:  # before the whole cloud is read: this pass streams it
+        poses = _load_poses(source, trajectory, rig, warnings)
+        summary["occupancy3d"] = _write_occupancy3d(
+            cloud_path, poses, config, out_dir / "occupancy3d", make_bar
+        )
 
     cloud, extras = read_cloud_fields(cloud_path)
     if len(cloud) == 0:
@@ -116,8 +139,7 @@ def export(
         or (config.occupancy and config.occupancy_rays)
         or config.trajectory_format != "none"
     )
-    poses = None
-    if need_poses:
+    if need_poses and poses is None:
         try:
             poses = _load_poses(source, trajectory, rig, warnings)
         except InputError:
@@ -172,6 +194,8 @@ def export(
         summary["occupancy"] = _write_occupancy(
             cloud, config, poses, occupancy_stem or out_dir / "occupancy", warnings
         )
+    if config.floor_ceiling:
+        summary["floor_ceiling"] = _write_floor_ceiling(cloud, config, poses, out_dir)
     if config.trajectory_format != "none":
         assert poses is not None
         summary["trajectory"] = _write_trajectory(poses[0], config.trajectory_format, out_dir)
@@ -304,6 +328,93 @@ def _write_occupancy(
         "cells_unknown": int((data == -1).sum()),
         "free_from_rays": ray_map is not None,
     }
+
+
+def _write_occupancy3d(
+    cloud_path: Path, poses: Poses, config: ExportConfig, stem: Path, make_bar: ProgressFactory
+) -> Section:
+    """Two passes over the cloud file: the bounds (points within the longest ray of the
+    walked path), then every point's ray into a `VoxelAccumulator`."""
+    started = time.perf_counter()
+    params = params_from(  # the sensor model stays OctoMap's
+        config,
+        Occupancy3dParams,
+        prefix="occupancy3d_",
+        l_hit=Occupancy3dParams.l_hit,
+        l_miss=Occupancy3dParams.l_miss,
+    )
+    trajectory, T_base_sensor, _ = poses
+    reach = trajectory.translations
+    lo, hi = reach.min(axis=0) - 1.0, reach.max(axis=0) + 1.0  # the sensor's lever arm
+    seen_lo, seen_hi, total = np.full(3, np.inf), np.full(3, -np.inf), 0
+    for xyz, _ in read_point_chunks(cloud_path, config.chunk_points):
+        ok = np.all(np.isfinite(xyz), axis=1)
+        if ok.any():
+            seen_lo = np.minimum(seen_lo, xyz[ok].min(axis=0))
+            seen_hi = np.maximum(seen_hi, xyz[ok].max(axis=0))
+        total += len(xyz)
+    if total == 0 or not np.all(np.isfinite(seen_lo)):
+        raise ExportError(f"{cloud_path} holds no points: no 3D occupancy")
+    lo = np.minimum(lo, np.maximum(seen_lo, lo - params.max_range))
+    hi = np.maximum(hi, np.minimum(seen_hi, hi + params.max_range))
+    voxels = VoxelAccumulator.voxels_for(lo, hi, params.resolution)
+    if voxels > config.occupancy3d_max_voxels:
+        raise ExportError(
+            f"the 3D occupancy grid would hold {voxels:,} voxels (over "
+            f"{config.occupancy3d_max_voxels:,}): raise occupancy3d_resolution or lower "
+            "occupancy3d_max_range"
+        )
+    grid_acc = VoxelAccumulator(lo, hi, params)
+    with make_bar("3D occupancy", total, "rays") as advance:
+        for xyz, times in read_point_chunks(cloud_path, config.chunk_points):
+            grid_acc.add(xyz, sensor_origins(times, trajectory, T_base_sensor))
+            advance(len(xyz))
+    grid = grid_acc.grid()
+    paths = {
+        "bt": stem.with_suffix(".bt"),
+        "npz": stem.with_suffix(".npz"),
+        "ply": stem.with_name(f"{stem.name}_occupied.ply"),
+    }
+    with staged_outputs(stem.parent) as stage:
+        write_voxels_npz(stage / paths["npz"].name, grid)
+        write_voxel_centres(stage / paths["ply"].name, grid)
+        write_octomap(stage / paths["bt"].name, grid)
+    return {
+        **{k: str(v) for k, v in paths.items()},
+        "resolution": grid.resolution,
+        "origin": list(grid.origin),
+        "shape": list(grid.state.shape),
+        "rays": grid_acc.rays,
+        **grid.counts(),
+        "seconds": round(time.perf_counter() - started, 2),
+    }
+
+
+def _write_floor_ceiling(
+    cloud: Cloud, config: ExportConfig, poses: Poses | None, out_dir: Path
+) -> Section:
+    """The floor and ceiling grids on the navigation map's cells (same resolution, bounds)."""
+    params = params_from(
+        config,
+        FloorCeilingParams,
+        resolution=config.occupancy_resolution,
+        ceiling_threshold=config.ceiling_threshold or config.robot_height,
+        seed_tolerance=config.floor_tolerance,
+    )
+    path_xy = poses[0].translations[:, :2] if poses is not None else None
+    grids = floor_ceiling(cloud.xyz, params, bounds=_bounds(cloud.xyz), path_xy=path_xy)
+    out: Section = {"resolution": grids.resolution, "floor_height": round(grids.floor_height, 4)}
+    with staged_outputs(out_dir) as stage:
+        for name, heights in (("floor", grids.floor), ("ceiling", grids.ceiling)):
+            write_height_grid(
+                stage / f"{name}.yaml", heights, grids.resolution, grids.origin, what=name
+            )
+            out[name] = str(out_dir / f"{name}.yaml")
+            out[f"{name}_cells"] = int(np.isfinite(heights).sum())
+    headroom = grids.ceiling - grids.floor
+    if np.isfinite(headroom).any():
+        out["headroom_median"] = round(float(np.nanmedian(headroom)), 3)
+    return out
 
 
 def _bounds(xyz: F64) -> tuple[float, float, float, float]:
