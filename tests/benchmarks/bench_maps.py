@@ -20,13 +20,17 @@ truth), tolerant IoU (compare.py).
 
     nice -n 10 .venv/bin/python tests/benchmarks/bench_maps.py [--preset sample] [--seeds 0 1 2]
 
-Writes tests/benchmarks/results/maps_<preset>.json.
+Writes tests/benchmarks/results/maps_<preset>.json. With ``--only-3d`` (the paper preset's
+size check) it builds only the 3D grid, in a fresh child process so that its wall time and peak
+RSS are the build's own (the cloud streamed from cloud.laz in 2 M-point chunks), and scores it;
+that writes maps3d_<preset>.json.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing as mp
 import platform
 import sys
 import tempfile
@@ -131,6 +135,63 @@ def run_case(preset: str, seed: int, hard_cases: bool, folder: Path) -> dict[str
     }
 
 
+def _peak_mb() -> float:
+    with open("/proc/self/status") as handle:
+        for line in handle:
+            if line.startswith("VmHWM:"):
+                return float(line.split()[1]) / 1024.0
+    return 0.0
+
+
+def _build_3d(folder: str, queue: Any) -> None:
+    sys.path.insert(0, str(ROOT))
+    from lasermap_cli.config.export import ExportConfig
+    from lasermap_cli.progress import progress_bar
+    from lasermap_cli.stages.export import _load_poses, _write_occupancy3d
+
+    base = _peak_mb()
+    out = Path(folder)
+    t0 = time.perf_counter()
+    poses = _load_poses(out, None, None, [])
+    section = _write_occupancy3d(
+        out / "cloud.laz", poses, ExportConfig(occupancy3d=True), out / "occupancy3d", progress_bar
+    )
+    section["wall_s"] = round(time.perf_counter() - t0, 2)
+    section["peak_rss_mb"] = round(_peak_mb(), 1)
+    section["import_rss_mb"] = round(base, 1)
+    queue.put(section)
+
+
+def run_3d(preset: str, seed: int, hard_cases: bool, folder: Path) -> dict[str, Any]:
+    from bench_surfels import write_survey_folder
+
+    from lasermap_cli.io.voxels import read_voxels_npz
+    from lasermap_cli.maps.occupancy3d import voxel_agreement
+    from lasermap_cli.simulate import preset_config, simulate_survey
+
+    survey = simulate_survey(preset_config(preset, seed=seed, hard_cases=hard_cases))
+    points = write_survey_folder(survey, folder)
+    scene = survey.scene
+    del survey
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_build_3d, args=(str(folder), queue))
+    proc.start()
+    section = dict(queue.get())
+    proc.join()
+    agreement = voxel_agreement(
+        read_voxels_npz(folder / "occupancy3d.npz"), scene.surface_points(0.02)
+    )
+    return {
+        "preset": preset,
+        "seed": seed,
+        "scene": "hard_cases" if hard_cases else "building",
+        "points": points,
+        **{k: v for k, v in section.items() if k not in ("bt", "npz", "ply")},
+        **{k: round(float(v), 4) for k, v in agreement.items()},
+    }
+
+
 def _summary(cases: list[dict[str, Any]]) -> dict[str, Any]:
     """Mean and worst (min for shares that should be high, max for free_outside) per scene."""
     out: dict[str, Any] = {}
@@ -156,7 +217,25 @@ def main() -> None:
     parser.add_argument("--preset", default="sample")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--scenes", nargs="+", default=["building", "hard_cases"])
+    parser.add_argument("--only-3d", action="store_true", help="the 3D grid's size check")
     args = parser.parse_args()
+    if args.only_3d:
+        cases3d = []
+        for scene in args.scenes:
+            for seed in args.seeds:
+                with tempfile.TemporaryDirectory(prefix="bench_maps3d_") as tmp:
+                    cases3d.append(run_3d(args.preset, seed, scene == "hard_cases", Path(tmp)))
+                print(json.dumps(cases3d[-1]), flush=True)
+        path = RESULTS / f"maps3d_{args.preset}.json"
+        command = (
+            f"nice -n 10 .venv/bin/python tests/benchmarks/bench_maps.py --only-3d --preset "
+            f"{args.preset} --seeds {' '.join(map(str, args.seeds))} --scenes "
+            f"{' '.join(args.scenes)}"
+        )
+        text = {"command": command, "machine": platform.platform(), "cases": cases3d}
+        path.write_text(json.dumps(text, indent=2) + "\n")
+        print(f"wrote {path}")
+        return
     cases = []
     for scene in args.scenes:
         for seed in args.seeds:
