@@ -365,11 +365,13 @@ def _write_occupancy3d(
             "occupancy3d_max_range"
         )
     grid_acc = VoxelAccumulator(lo, hi, params)
+    cast_started = time.perf_counter()
     with make_bar("3D occupancy", total, "rays") as advance:
         for xyz, times in read_point_chunks(cloud_path, config.chunk_points):
             grid_acc.add(xyz, sensor_origins(times, trajectory, T_base_sensor))
             advance(len(xyz))
     grid = grid_acc.grid()
+    write_started = time.perf_counter()
     paths = {
         "bt": stem.with_suffix(".bt"),
         "npz": stem.with_suffix(".npz"),
@@ -387,6 +389,8 @@ def _write_occupancy3d(
         "rays": grid_acc.rays,
         **grid.counts(),
         "seconds": round(time.perf_counter() - started, 2),
+        "cast_seconds": round(write_started - cast_started, 2),
+        "write_seconds": round(time.perf_counter() - write_started, 2),
     }
 
 

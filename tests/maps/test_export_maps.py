@@ -73,3 +73,28 @@ def test_writes_the_3d_grid_and_the_floor_and_ceiling(
     report = json.loads((survey / "report.json").read_text())
     section = report["export"]
     assert section["occupancy3d"]["occupied"] == int((grid.state == OCCUPIED).sum())
+
+
+def test_a_grid_too_large_is_refused_before_any_work(survey: Path) -> None:
+    from lasermap_cli.config.export import ExportConfig
+    from lasermap_cli.errors import ExportError
+    from lasermap_cli.stages.export import export
+
+    config = ExportConfig(
+        occupancy3d=True, occupancy3d_resolution=0.01, occupancy3d_max_voxels=1000
+    )
+    with pytest.raises(
+        ExportError, match=r"would hold [\d,]+ voxels .*raise occupancy3d_resolution"
+    ):
+        export(survey, config, write_points=False)
+    assert not (survey / "occupancy3d.npz").exists()
+
+
+def test_no_trajectory_is_one_input_error(survey: Path) -> None:
+    from lasermap_cli.config.export import ExportConfig
+    from lasermap_cli.errors import InputError
+    from lasermap_cli.stages.export import export
+
+    (survey / "trajectory.tum").unlink()
+    with pytest.raises(InputError, match="needs the survey trajectory"):
+        export(survey, ExportConfig(occupancy3d=True), write_points=False)
