@@ -541,19 +541,19 @@ class _Builder:
 
 def _hard_cases(bld: _Builder) -> None:
     """What makes 2D maps from a 3D cloud go wrong, in the atrium (6 m ceiling) and at the
-    south rooms' doors, where the walks pass: partitions that stop far below the ceiling (a beam
+    south rooms' doors, in sight of the walks and clear of them: partitions that stop far below the ceiling (a beam
     passes over them), glass panels (no return: beams pass through), a railing of thin bars and
     open doors (a thin leaf standing in the room)."""
     # partitions: 2.2 m with a door opening (its leaf open 70°), 1.2 m and 1.8 m free-standing
     bld.wall((41.0, 4.5), (41.0, 7.0), 0.0, 2.2)
-    bld.wall((41.0, 8.0), (41.0, 10.5), 0.0, 2.2)
+    bld.wall((41.0, 8.0), (41.0, 10.0), 0.0, 2.2)
     leaf = np.deg2rad(70.0)
     bld.box(41.0 + 0.45 * np.cos(leaf), 8.0 - 0.45 * np.sin(leaf), 0.9, 0.04, 2.0, yaw=-leaf)
     bld.wall((44.0, 14.5), (46.5, 14.5), 0.0, 1.2)
-    bld.wall((32.0, 7.0), (32.0, 9.0), 0.0, 1.8)
-    # glass panels: one beside the atrium walk, one closing a south room's door
-    bld.wall((31.0, 16.0), (33.5, 16.0), 0.0, 2.2, GLASS)
-    bld.wall((14.0, 7.0), (15.0, 7.0), 0.0, 2.2, GLASS)
+    bld.wall((33.0, 4.0), (33.0, 7.0), 0.0, 1.8)
+    # glass panels: one in the atrium, one closing a north room's door
+    bld.wall((31.0, 19.5), (33.5, 19.5), 0.0, 2.2, GLASS)
+    bld.wall((5.5, 17.0), (6.5, 17.0), 0.0, 2.2, GLASS)
     # a railing: 2 cm bars every 0.15 m up to a 5 cm handrail at 0.95–1.0 m
     for x in np.arange(36.0, 40.0 + 1e-9, 0.15):
         bld.cyls.append((float(x), 17.0, 0.01, 0.0, 0.95, METAL))

@@ -53,10 +53,10 @@ def test_partition_below_the_ceiling_is_passed_over(hard: Scene) -> None:
 
 def test_glass_returns_nothing_but_is_an_obstacle(hard: Scene, truth: OccupancyGrid) -> None:
     plain = building_floor()
-    # the atrium panel at y = 16: the beam goes on to the railing's bars or the north wall
+    # the atrium panel at y = 19.5: the beam goes on to the north wall
     assert first_hit(hard, (32.0, 14.0, 1.5), (0, 1, 0)) == pytest.approx(10.0, abs=1e-6)
     assert first_hit(plain, (32.0, 14.0, 1.5), (0, 1, 0)) == pytest.approx(10.0, abs=1e-6)
-    assert cell(truth, 32.0, 16.0) == 100 and cell(truth, 32.0, 15.5) == 0
+    assert cell(truth, 32.0, 19.5) == 100 and cell(truth, 32.0, 19.0) == 0
 
 
 def test_railing_bars_and_handrail(hard: Scene, truth: OccupancyGrid) -> None:
@@ -80,6 +80,21 @@ def test_open_doors_stand_in_the_rooms(hard: Scene, truth: OccupancyGrid) -> Non
     )
 
 
+def test_walks_stay_clear_of_the_hard_cases(hard: Scene, truth: OccupancyGrid) -> None:
+    from scipy.ndimage import binary_dilation
+
+    from lasermap_cli.simulate.motion import ROUTES, smooth_route
+
+    old = building_floor().band_truth((-1.0, -1.0), (49.0, 25.0), 0.05, 0.1, 1.0, WALK)
+    added = (truth.data == 100) & (old.data != 100)
+    near = binary_dilation(added, iterations=6)  # within 0.3 m of a hard case
+    for name, route in ROUTES.items():
+        path = smooth_route(route)
+        points, _ = path.at(np.linspace(0.0, path.length, 4000))
+        cells = truth.world_to_cell(points)
+        assert not near[cells[:, 0], cells[:, 1]].any(), name
+
+
 def test_band_truth(hard: Scene, truth: OccupancyGrid) -> None:
     assert cell(truth, 41.0, 6.0) == 100  # partition
     assert cell(truth, 41.0, 7.5) == 0  # its door opening
@@ -89,4 +104,5 @@ def test_band_truth(hard: Scene, truth: OccupancyGrid) -> None:
     assert cell(truth, 36.0, 12.0) == 0  # open atrium floor
     assert cell(truth, 37.0, 3.0) == 100  # a table top at 0.72 m is in a 1 m band
     assert cell(truth, 48.5, 12.0) == -1  # outside the building: never reachable
-    assert cell(truth, 14.5, 6.5) == -1  # the glass closes that room's only door
+    assert cell(truth, 6.0, 18.0) == -1  # the glass closes that room's only door
+    assert cell(truth, 6.0, 16.5) == 0
