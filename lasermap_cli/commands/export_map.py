@@ -33,7 +33,11 @@ def export_map(
         help="A survey output folder (uses OUT/cloud.laz, else OUT/cloud_unwound.laz) or a cloud file (.laz .las .ply .pcd .e57).",
     ),
     format: str | None = typer.Option(
-        None, "--format", "-f", help="laz | las | ply | pcd | e57 (default: from -o, else laz)."
+        None,
+        "--format",
+        "-f",
+        help="laz | las | ply | pcd | e57 (default: from -o, else laz); octomap: only the 3D "
+        "occupancy grid (as --occupancy3d, no cloud file).",
     ),
     output: Path | None = typer.Option(
         None,
@@ -157,6 +161,8 @@ def export_map(
         lasermap export-map survey_out --format ply --voxel 0.02 --occupancy --trajectory-format kitti
 
         lasermap export-map survey_out --occupancy3d --voxel3d 0.1 --floor-ceiling
+
+        lasermap export-map survey_out --format octomap
     """
     from lasermap_cli.config.base import load_config
     from lasermap_cli.config.export import ExportConfig
@@ -175,8 +181,12 @@ def export_map(
 
     if format is None and output is not None and output.suffix.lower().lstrip(".") in CLOUD_FORMATS:
         format = output.suffix.lower().lstrip(".")
+    only_3d = format is not None and format.lower() == "octomap"
+    if only_3d:  # the 3D grid is the product: no cloud file is written
+        format, occupancy3d = None, True
     if format is not None and format.lower() not in CLOUD_FORMATS:
-        raise ConfigError(f"unknown format '{format}' (known: {', '.join(CLOUD_FORMATS)})")
+        known = ", ".join((*CLOUD_FORMATS, "octomap"))
+        raise ConfigError(f"unknown format '{format}' (known: {known})")
     field_list = None
     if fields is not None:
         field_list = [f.strip() for f in fields.split(",") if f.strip()]
@@ -209,15 +219,17 @@ def export_map(
             trajectory=trajectory,
             rig=rig,
             occupancy_stem=occupancy_out,
+            write_points=not only_3d,
         )
 
     # a survey folder gets the export's section in its report.json; a lone cloud file none
     summary = execute("export", source, work) if source.is_dir() else work()
     counts = summary["counts"]
-    line = f"wrote {counts['output_points']:,} of {counts['input_points']:,} points to {summary['output']}"
-    if "dynamic_removed" in counts:
-        line += f" ({counts['dynamic_removed']:,} dynamic points removed)"
-    typer.echo(line)
+    if summary["output"] is not None:
+        line = f"wrote {counts['output_points']:,} of {counts['input_points']:,} points to {summary['output']}"
+        if "dynamic_removed" in counts:
+            line += f" ({counts['dynamic_removed']:,} dynamic points removed)"
+        typer.echo(line)
     if "occupancy" in summary:
         typer.echo(f"wrote navigation map {summary['occupancy']['yaml']}")
     if "floor_ceiling" in summary:

@@ -119,6 +119,11 @@ def export(
         summary["occupancy3d"] = _write_occupancy3d(
             cloud_path, poses, config, out_dir / "occupancy3d", make_bar
         )
+        needs_cloud = config.occupancy or config.floor_ceiling or config.trajectory_format != "none"
+        if not (write_points or needs_cloud):  # the 3D grid alone: never hold the whole cloud
+            rays = summary["occupancy3d"]["rays"]
+            summary.update(output=None, counts={"input_points": rays}, warnings=warnings)
+            return summary
 
     cloud, extras = read_cloud_fields(cloud_path)
     if len(cloud) == 0:

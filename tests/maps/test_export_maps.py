@@ -22,6 +22,14 @@ from lasermap_cli.maps.occupancy3d import FREE, OCCUPIED, UNKNOWN
 from .test_occupancy3d import SENSOR, room, scan
 
 
+def run_cli(args: list[str]) -> int:
+    try:
+        main(args)
+    except SystemExit as exit_:
+        return int(exit_.code or 0)
+    return 0
+
+
 @pytest.fixture()
 def survey(tmp_path: Path) -> Path:
     points, _ = scan(room())
@@ -39,20 +47,8 @@ def survey(tmp_path: Path) -> Path:
 def test_writes_the_3d_grid_and_the_floor_and_ceiling(
     survey: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    try:
-        main(
-            [
-                "-q",
-                "export-map",
-                str(survey),
-                "--occupancy3d",
-                "--floor-ceiling",
-                "--voxel3d",
-                "0.1",
-            ]
-        )
-    except SystemExit as exit_:
-        assert not exit_.code
+    args = ["-q", "export-map", str(survey), "--occupancy3d", "--floor-ceiling", "--voxel3d", "0.1"]
+    assert run_cli(args) == 0
     out = capsys.readouterr().out
     assert "wrote 3D occupancy" in out and "wrote floor and ceiling grids" in out
     for name in ("occupancy3d.bt", "occupancy3d.npz", "occupancy3d_occupied.ply"):
@@ -98,3 +94,12 @@ def test_no_trajectory_is_one_input_error(survey: Path) -> None:
     (survey / "trajectory.tum").unlink()
     with pytest.raises(InputError, match="needs the survey trajectory"):
         export(survey, ExportConfig(occupancy3d=True), write_points=False)
+
+
+def test_format_octomap_writes_only_the_3d_grid(
+    survey: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert run_cli(["-q", "export-map", str(survey), "--format", "octomap"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("wrote 3D occupancy") and "points to" not in out
+    assert (survey / "occupancy3d.bt").is_file() and not list(survey.glob("map.*"))
