@@ -349,8 +349,8 @@ def _write_occupancy3d(
         l_miss=Occupancy3dParams.l_miss,
     )
     trajectory, T_base_sensor, _ = poses
-    reach = trajectory.translations
-    lo, hi = reach.min(axis=0) - 1.0, reach.max(axis=0) + 1.0  # the sensor's lever arm
+    sensor = (trajectory.interpolate_matrices(trajectory.times) @ T_base_sensor)[:, :3, 3]
+    lo, hi = sensor.min(axis=0) - 0.1, sensor.max(axis=0) + 0.1  # between two poses: bob, sway
     seen_lo, seen_hi, total = np.full(3, np.inf), np.full(3, -np.inf), 0
     for xyz, _ in read_point_chunks(cloud_path, config.chunk_points):
         ok = np.all(np.isfinite(xyz), axis=1)
