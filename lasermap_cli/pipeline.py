@@ -119,6 +119,12 @@ class StageSpec:
         also needs rig.yaml: `StageConfig.extra_inputs`)."""
         return (*self.inputs, *config.extra_inputs())
 
+    def produced_outputs(self, config: StageConfig) -> tuple[str, ...]:
+        """Files in OUT the stage writes with ``config`` (the export's 3D grid, floor/ceiling
+        grids or trajectory when asked for: `StageConfig.extra_outputs`); a resumed run reruns
+        the stage when one of them is missing or changed."""
+        return (*self.outputs, *config.extra_outputs())
+
     def load_function(self) -> StageFunction:
         module, _, attr = self.function.partition(":")
         fn: StageFunction = getattr(importlib.import_module(module), attr)
@@ -348,7 +354,7 @@ def fingerprint(spec: StageSpec, ctx: StageContext) -> str:
 
 def _outputs_intact(spec: StageSpec, ctx: StageContext, recorded: dict[str, Any]) -> bool:
     sizes = recorded.get("outputs", {})
-    for name in spec.outputs:
+    for name in spec.produced_outputs(ctx.config):
         path = ctx.path(name)
         if not path.is_file() or sizes.get(name) != path.stat().st_size:
             return False
@@ -480,7 +486,11 @@ def _record_stage(
     stages = pipeline_section.get("stages", {})
     stages[spec.name] = {
         "fingerprint": key,
-        "outputs": {n: ctx.path(n).stat().st_size for n in spec.outputs if ctx.path(n).is_file()},
+        "outputs": {
+            n: ctx.path(n).stat().st_size
+            for n in spec.produced_outputs(ctx.config)
+            if ctx.path(n).is_file()
+        },
         **figures,
     }
     pipeline_section["stages"] = stages

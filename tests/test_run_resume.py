@@ -97,3 +97,22 @@ def test_refined_and_unwound_clouds_hold_the_same_points(survey: Path, tmp_path:
     np.testing.assert_array_equal(keys(unwound), keys(refined))
     ranges = np.linalg.norm(unwound.xyz - np.asarray(refined.xyz), axis=1)
     assert np.median(ranges) < 0.5  # moved by the refinement, not replaced
+
+
+def test_an_export_option_s_files_are_outputs_a_resumed_run_checks(
+    survey: Path, tmp_path: Path
+) -> None:
+    """export's floor/ceiling grids (asked for in the pipeline file) are the stage's outputs:
+    one deleted, the resumed run writes the export again; all there, it is up to date."""
+    pipeline_file = tmp_path / "p.yaml"
+    pipeline_file.write_text(PIPELINE.replace("export: {}", "export: {floor_ceiling: true}"))
+    pipeline = load_pipeline(pipeline_file)
+    out = tmp_path / "out"
+    run_pipeline(survey, out, pipeline, progress=quiet)
+    assert (out / "floor.pgm").is_file() and (out / "ceiling.yaml").is_file()
+    summary = run_pipeline(survey, out, pipeline, progress=quiet)
+    assert [s["status"] for s in summary.values()] == ["skipped", "skipped", "skipped"]
+    (out / "floor.pgm").unlink()
+    summary = run_pipeline(survey, out, pipeline, progress=quiet)
+    assert [s["status"] for s in summary.values()] == ["skipped", "skipped", "done"]
+    assert (out / "floor.pgm").is_file()

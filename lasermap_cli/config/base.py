@@ -28,6 +28,10 @@ class StageConfig(BaseModel):
         """Files in the survey folder these parameters add to the stage's inputs."""
         return ()
 
+    def extra_outputs(self) -> tuple[str, ...]:
+        """Files in the survey folder these parameters add to the stage's outputs."""
+        return ()
+
 
 def params_from(
     config: BaseModel, params: type[ParamsT], *, prefix: str = "", **overrides: Any

@@ -87,6 +87,20 @@ class ExportConfig(StageConfig):
         "none", description="also write the survey trajectory in this format"
     )
 
+    def extra_outputs(self) -> tuple[str, ...]:
+        """The files the options add (in the pipeline: the navigation map is the stage's own;
+        the cloud is refine's)."""
+        out: list[str] = []
+        if self.floor_ceiling:
+            out += ["floor.pgm", "floor.yaml", "ceiling.pgm", "ceiling.yaml"]
+        if self.occupancy3d:
+            out += ["occupancy3d.bt", "occupancy3d.npz", "occupancy3d_occupied.ply"]
+        if self.trajectory_format == "tum":
+            out += ["trajectory_export.tum"]
+        elif self.trajectory_format == "kitti":
+            out += ["trajectory_kitti.txt", "trajectory_kitti_times.txt"]
+        return tuple(out)
+
     @field_validator("crop")
     @classmethod
     def _crop_ordered(
