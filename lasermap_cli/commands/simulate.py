@@ -37,6 +37,20 @@ def simulate(
         help="Walk: atrium (13 m lap), east (45 m loop), tour (212 m), auto (fits the duration).",
         rich_help_panel="Walk options",
     ),
+    scene_seed: int | None = typer.Option(
+        None,
+        "--scene-seed",
+        help="A second walk through the scene of the survey made with --seed SCENE_SEED (same "
+        "preset, --duration and --route): its ground truth is in that survey's world frame, "
+        "--seed draws the start on the route, the direction, the people and the noise.",
+        rich_help_panel="Walk options",
+    ),
+    scene_route: str | None = typer.Option(
+        None,
+        "--scene-route",
+        help="The first walk's --route when the second walk takes another (default: the same).",
+        rich_help_panel="Walk options",
+    ),
     odometry_rate: float | None = typer.Option(
         None,
         "--odometry-rate",
@@ -107,6 +121,11 @@ def simulate(
     gt_occupancy.pgm/.yaml and survey.json. Same seed, same data. Example:
 
         lasermap simulate -o survey --preset sample --format bag --seed 1
+
+    A second walk of the same building for `lasermap localize`, its ground truth in the first
+    survey's world frame (the frame of a map built from the first walk's ground truth):
+
+        lasermap simulate -o walk2 --preset sample --scene-seed 1 --seed 2 --odometry-rate 50
     """
     import logging
 
@@ -136,6 +155,8 @@ def simulate(
         people=people,
         variant=variant,
         route=route,
+        scene_seed=scene_seed,
+        scene_route=scene_route,
         odometry_rate=odometry_rate,
         profiler_tilt_deg=_pair(profiler_tilt, "--profiler-tilt"),
         scanner_clock_offset=scanner_clock_offset,

@@ -67,6 +67,15 @@ class SurveyConfig(StageConfig):
     route: Literal["auto", "atrium", "east", "tour"] = Field(
         "auto", description="walk: a lap of the atrium, the east loop, the full tour, or auto"
     )
+    scene_seed: int | None = Field(
+        None,
+        description="a second walk through the scene of the survey with this seed (None: this "
+        "is the first walk): the world frame is that survey's, the walk starts at a point and in "
+        "a direction of the route drawn from `seed` (its people and noise too)",
+    )
+    scene_route: Literal["auto", "atrium", "east", "tour"] | None = Field(
+        None, description="the route of the first walk when it differs from `route` (None: same)"
+    )
     trajectory_rate: float = Field(400.0, ge=200.0, description="ground-truth pose rate, Hz")
     walk_speed: float = Field(1.2, gt=0.3, lt=2.5, description="nominal walking speed, m/s")
     stand_time: float = Field(1.0, ge=0.0, description="standing still at start and end, s")

@@ -211,15 +211,19 @@ def carrier_trajectory(
     lateral_amplitude: float,
     rng: np.random.Generator,
     route: str = "auto",
+    start_fraction: float = 0.0,
+    reverse: bool = False,
 ) -> tuple[Trajectory, dict[str, float | str | int]]:
     """base_link in world sampled at ``rate`` Hz over [start_time, start_time + duration].
 
-    ``route`` names one of `ROUTES` or "auto" (the best fit for the duration).
+    ``route`` names one of `ROUTES` or "auto" (the best fit for the duration). A second walk
+    starts ``start_fraction`` of the way round the route and walks it backwards if ``reverse``
+    (the defaults are the first walk's: from the first waypoint, forwards).
     Returns the trajectory and a summary (route, laps, cruise speed, length walked).
     """
     ramp = min(1.0, max(duration - 2 * stand_time, 0.0) / 3)
     route, laps, v = _plan(duration, stand_time, ramp, walk_speed, route)
-    path = smooth_route(ROUTES[route])
+    path = smooth_route(ROUTES[route][::-1] if reverse else ROUTES[route])
     n = int(np.floor(duration * rate)) + 1
     tau = np.arange(n, dtype=np.float64) / rate
     # speed: stand, raised-cosine ramp up, cruise, ramp down, stand
@@ -231,6 +235,8 @@ def carrier_trajectory(
     s = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) / rate)])
     if laps > 0:  # end exactly back at the start
         s *= laps * path.length / max(s[-1], 1e-9)
+    if start_fraction:
+        s = s + start_fraction * path.length
     xy, heading = path.at(s)
     k = np.clip(speed / walk_speed, 0.0, 1.3)  # gait strength
 
@@ -258,14 +264,17 @@ def carrier_trajectory(
     xy = xy + lateral[:, None] * left
     rotations = Rotation.from_euler("xyz", np.column_stack([roll, pitch, yaw]))
     trajectory = Trajectory(start_time + tau, rotations, np.column_stack([xy, z]))
-    walked = float(s[-1])
-    return trajectory, {
+    walked = float(s[-1] - s[0])
+    summary: dict[str, float | str | int] = {
         "route": route,
         "laps": laps,
         "cruise_speed": float(v),
         "length_m": walked,
         "route_length_m": path.length,
     }
+    if start_fraction or reverse:  # keys of a second walk only: a first walk's summary as before
+        summary.update(start_fraction=float(start_fraction), reverse=int(reverse))
+    return trajectory, summary
 
 
 @dataclass(frozen=True)

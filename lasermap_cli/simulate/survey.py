@@ -4,6 +4,11 @@ The world frame is the building moved so that the first ground-truth base_link p
 x = y = 0 and yaw = 0 (the floor stays at z = 0): a 2D map built in the ``map`` frame
 (origin at the first base_link pose) then lines up with gt_occupancy without alignment,
 up to the small roll/pitch of the carrier standing still.
+
+A second walk (``scene_seed`` set) keeps the world frame of the first walk, the survey of seed
+``scene_seed`` with the same duration and route (``scene_route`` when that one took another):
+its ground truth is then in the frame of a map built from the first walk. Its own ``seed``
+draws where on the route it starts, the direction it walks, its people and its noise.
 """
 
 from __future__ import annotations
@@ -193,17 +198,15 @@ def _move_scene(scene: Scene, x0: float, y0: float, yaw0: float) -> Scene:
     )
 
 
-def simulate_survey(
-    config: SurveyConfig, *, progress: Callable[[int], None] | None = None
-) -> SimulatedSurvey:
-    """Simulate the survey ``config`` describes; ``progress`` advances by messages produced."""
-    # the 7th stream (odometry) and the 8th (depth camera) were added later: spawned children
-    # do not depend on the count, so the first six draw as before
-    seeds = np.random.SeedSequence(config.seed).spawn(8)
-    rng_motion, rng_people, rng_prof, rng_scan, rng_guess, rng_joint, rng_odom, rng_depth = (
-        np.random.default_rng(s) for s in seeds
-    )
-    traj_b, walk = carrier_trajectory(
+def _walk(
+    config: SurveyConfig,
+    rng: np.random.Generator,
+    route: str,
+    start_fraction: float,
+    reverse: bool,
+) -> tuple[Trajectory, dict[str, float | str | int]]:
+    """The carrier's walk in the building frame (``carrier_trajectory`` with the config's gait)."""
+    return carrier_trajectory(
         duration=config.duration,
         start_time=config.start_time,
         rate=config.trajectory_rate,
@@ -216,13 +219,42 @@ def simulate_survey(
         pitch_amplitude_deg=config.pitch_amplitude_deg,
         yaw_amplitude_deg=config.yaw_amplitude_deg,
         lateral_amplitude=config.lateral_amplitude,
-        rng=rng_motion,
-        route=config.route,
+        rng=rng,
+        route=route,
+        start_fraction=start_fraction,
+        reverse=reverse,
     )
-    # world frame: first pose at the origin, heading +x
-    x_axis = traj_b.rotations[0].apply([1.0, 0.0, 0.0])
+
+
+def _first_pose(trajectory: Trajectory) -> tuple[float, float, float]:
+    """x, y and heading (rad) of the first pose: the world frame's origin in the building."""
+    x_axis = trajectory.rotations[0].apply([1.0, 0.0, 0.0])
     yaw0 = math.atan2(x_axis[1], x_axis[0])
-    x0, y0 = float(traj_b.translations[0, 0]), float(traj_b.translations[0, 1])
+    return float(trajectory.translations[0, 0]), float(trajectory.translations[0, 1]), yaw0
+
+
+def simulate_survey(
+    config: SurveyConfig, *, progress: Callable[[int], None] | None = None
+) -> SimulatedSurvey:
+    """Simulate the survey ``config`` describes; ``progress`` advances by messages produced."""
+    # the 7th stream (odometry) and the 8th (depth camera) were added later: spawned children
+    # do not depend on the count, so the first six draw as before
+    seeds = np.random.SeedSequence(config.seed).spawn(8)
+    rng_motion, rng_people, rng_prof, rng_scan, rng_guess, rng_joint, rng_odom, rng_depth = (
+        np.random.default_rng(s) for s in seeds
+    )
+    start_fraction, reverse = 0.0, False
+    if config.scene_seed is not None:  # a 9th stream, so the first eight draw as before
+        rng_walk = np.random.default_rng(np.random.SeedSequence(config.seed).spawn(9)[8])
+        start_fraction, reverse = float(rng_walk.uniform()), bool(rng_walk.uniform() < 0.5)
+    traj_b, walk = _walk(config, rng_motion, config.route, start_fraction, reverse)
+    # world frame: the first pose of the first walk at the origin, heading +x
+    if config.scene_seed is None:
+        x0, y0, yaw0 = _first_pose(traj_b)
+    else:
+        first_rng = np.random.default_rng(np.random.SeedSequence(config.scene_seed).spawn(8)[0])
+        first, _ = _walk(config, first_rng, config.scene_route or config.route, 0.0, False)
+        x0, y0, yaw0 = _first_pose(first)
     undo = Rotation.from_euler("z", -yaw0)
     xy = (traj_b.translations[:, :2] - (x0, y0)) @ np.array(
         [[math.cos(yaw0), -math.sin(yaw0)], [math.sin(yaw0), math.cos(yaw0)]]

@@ -596,10 +596,7 @@ def write_survey(
         "config": survey.config.model_dump(exclude=_unset_optional(survey)),
         "messages": message_count(survey),
         "counts": {k: v for k, v in survey.summary.items() if not k.startswith("_")},
-        "frames": {
-            "world": "building floor moved so that the first gt pose is at x=y=0, yaw=0",
-            "base": survey.gt_rig.base_frame,
-        },
+        "frames": _frames(survey),
         "ground_truth": {
             "trajectory": "gt_trajectory.tum",
             "rig": "gt_rig.yaml",
@@ -613,10 +610,32 @@ def write_survey(
     return path
 
 
+def _frames(survey: SimulatedSurvey) -> dict[str, str]:
+    """What the world frame of the ground truth is (a second walk's is its first walk's)."""
+    world = "building floor moved so that the first gt pose is at x=y=0, yaw=0"
+    seed = survey.config.scene_seed
+    if seed is not None:
+        world = (
+            f"the world frame of the first walk (seed {seed}, same duration, route "
+            f"{survey.config.scene_route or survey.config.route}): building floor moved so that "
+            "its first gt pose is at x=y=0, yaw=0"
+        )
+    return {"world": world, "base": survey.gt_rig.base_frame}
+
+
 def _unset_optional(survey: SimulatedSurvey) -> set[str]:
     """Options left out of survey.json when off, so that it reads as before them."""
-    unset = {"depth_camera"} if survey.config.depth_camera is None else set()
-    return unset | ({"hard_cases"} if not survey.config.hard_cases else set())
+    config = survey.config
+    unset = {"depth_camera"} if config.depth_camera is None else set()
+    if not config.hard_cases:
+        unset.add("hard_cases")
+    if config.scene_seed is None:
+        unset |= {"scene_seed", "scene_route"}
+    if config.profiler_tilt_deg == (0.0, 0.0):
+        unset.add("profiler_tilt_deg")
+    if config.scanner_clock_offset == 0.0:
+        unset.add("scanner_clock_offset")
+    return unset
 
 
 def write_ground_truth(survey: SimulatedSurvey, out_dir: str | os.PathLike[str]) -> None:
