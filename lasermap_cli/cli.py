@@ -30,6 +30,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("refine", "refine", "refine"),
     ("export-map", "export_map", "export_map"),
     ("surfel-map", "surfel_map", "surfel_map"),
+    ("localize", "localize", "localize"),
     ("compare-maps", "compare_maps", "compare_maps"),
     ("evaluate", "evaluate", "evaluate"),
     ("batch", "batch", "batch"),
