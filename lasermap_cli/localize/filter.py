@@ -16,7 +16,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["MclParams", "MotionNoise", "ParticleFilter", "low_variance_indices"]
+__all__ = [
+    "RECOVERY_RATIO",
+    "MclParams",
+    "MotionNoise",
+    "ParticleFilter",
+    "low_variance_indices",
+]
 
 F64 = NDArray[np.float64]
 
@@ -66,9 +72,15 @@ class MclParams:
     alpha_fast: float = 0.1
     # recover only when the short-term average likelihood falls below this share of the
     # long-term one: the average of a good track wanders with what the sensor sees (a crowd,
-    # a view of unmapped space), a lost one collapses
-    recovery_ratio: float = 0.25
+    # a view of unmapped space), a lost one collapses. None: the model's (`RECOVERY_RATIO`)
+    recovery_ratio: float | None = None
     motion: MotionNoise = field(default_factory=MotionNoise)
+
+
+# the 3D model's average wanders more (the scanner's narrow view alternates between mapped walls
+# and open space; 0.25 re-seeded good tracks on the 40 s sample walks), the 2D one's less
+# (0.1 missed a 2.9 m kidnapping on the tiny walk)
+RECOVERY_RATIO = {"3d": 0.1, "2d": 0.25}
 
 
 def low_variance_indices(weights: F64, count: int, rng: np.random.Generator) -> NDArray[np.int64]:
@@ -173,7 +185,8 @@ class ParticleFilter:
         recovery, a collapse of the likelihood (w_fast < recovery_ratio · w_slow) restarts
         the filter from the whole floor, as a global start. True if resampled."""
         p = self.params
-        collapsed = p.recovery and self.w_slow > 0 and self.w_fast < p.recovery_ratio * self.w_slow
+        ratio = p.recovery_ratio if p.recovery_ratio is not None else 0.25
+        collapsed = p.recovery and self.w_slow > 0 and self.w_fast < ratio * self.w_slow
         if collapsed and positions is not None and len(positions):
             self.start_anywhere(positions, jitter)
             self.recoveries += 1

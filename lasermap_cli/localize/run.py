@@ -14,13 +14,13 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from lasermap_cli.geometry.trajectory import Trajectory
-from lasermap_cli.localize.filter import MclParams, ParticleFilter
+from lasermap_cli.localize.filter import RECOVERY_RATIO, MclParams, ParticleFilter
 from lasermap_cli.localize.maps import (
     DistanceField,
     MapParams,
@@ -129,6 +129,8 @@ def localize(
     """Track base_link from ``start`` (x, y, yaw in the map), or localise globally from
     particles spread over the floor when ``start`` is None."""
     rng = np.random.default_rng(params.seed)
+    if params.recovery_ratio is None:
+        params = replace(params, recovery_ratio=RECOVERY_RATIO[lmap.model])
     pf = ParticleFilter(params, rng)
     jitter = 0.5 * lmap.voxel_size
     if start is None:

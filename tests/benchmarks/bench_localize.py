@@ -1,6 +1,6 @@
 """Benchmark: Monte Carlo localisation of second walks in the surfel map of a first walk.
 
-The map is built from a first walk (``--seed 1``, no people, the scanner at 300 beams × 100
+The map is built from a first walk (``--seed 1``, no people, the scanner at ``--map-beams`` × 100
 lines/s) placed by its ground truth; each second walk (``--scene-seed 1 --seed W``, wheel odometry
 at 50 Hz, the preset's people or ``--people``) is localised from its records in memory:
 
@@ -13,7 +13,7 @@ at 50 Hz, the preset's people or ``--people``) is localised from its records in 
 - the command (`localize_log`, log decoding included) on the first walk: its real-time factor.
 
     NUMBA_NUM_THREADS=1 nice -n 10 .venv/bin/python tests/benchmarks/bench_localize.py \
-        [--preset tiny|sample] [--walks 2,3,4] [--starts 5] [--people N]
+        [--preset tiny|sample] [--walks 2,3,4] [--starts 5] [--people N] [--map-beams 300]
 
 Writes tests/benchmarks/results/localize_<preset>[_people<N>].json.
 """
@@ -187,9 +187,10 @@ def main() -> None:
     parser.add_argument("--walks", default="2,3,4")
     parser.add_argument("--starts", type=int, default=5, help="global starts per walk and model")
     parser.add_argument("--people", type=int, default=None)
+    parser.add_argument("--map-beams", type=int, default=300, help="the map walk's scanner beams")
     args = parser.parse_args()
     t0 = time.perf_counter()
-    surfels = map_walk(args.preset)
+    surfels = map_walk(args.preset, beams=args.map_beams)
     print(f"map: {len(surfels)} surfels in {time.perf_counter() - t0:.1f} s", flush=True)
     maps = {
         m: localization_map(surfels, base_z=BASE_Z, profiler_z=0.08, model=m) for m in ("3d", "2d")
@@ -233,6 +234,7 @@ def main() -> None:
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
         "preset": args.preset,
         "people": args.people,
+        "map_beams": args.map_beams,
         "map_surfels": len(surfels),
         "summary": summary,
         "model_3d_alone": timing,
