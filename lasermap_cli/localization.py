@@ -136,31 +136,40 @@ def _into(points_odom: F64, ref: F64) -> F64:
     return np.column_stack([c * dx + s * dy, -s * dx + c * dy, points_odom[:, 2]])
 
 
-def scan_endpoints(scan: LaserScan, T_base_profiler: F64) -> F64:
-    """(M, 3) end points of the scan's valid beams in base_link."""
+def scan_endpoints(
+    scan: LaserScan, T_base_profiler: F64, track: PlanarTrack | None = None
+) -> tuple[F64, float]:
+    """(M, 3) end points of the scan's valid beams in base_link and their time: the scan's mid
+    time. With ``track`` each beam is moved to base_link at that time from its own (a 25 Hz
+    scan lasts 40 ms, in which the carrier walks 5 cm)."""
     r = scan.ranges.astype(np.float64)
-    angles = scan.angle_min + scan.angle_increment * np.arange(len(r))
+    index = np.arange(len(r))
+    angles = scan.angle_min + scan.angle_increment * index
     ok = np.isfinite(r) & (r >= max(scan.range_min, MIN_RANGE)) & (r <= scan.range_max)
     local = np.column_stack(
-        [r[ok] * np.cos(angles[ok]), r[ok] * np.sin(angles[ok]), np.zeros(ok.sum())]
+        [r[ok] * np.cos(angles[ok]), r[ok] * np.sin(angles[ok]), np.zeros(int(ok.sum()))]
     )
-    return local @ T_base_profiler[:3, :3].T + T_base_profiler[:3, 3]
+    points = local @ T_base_profiler[:3, :3].T + T_base_profiler[:3, 3]
+    t_mid = float(scan.stamp + scan.time_increment * (len(r) - 1) / 2.0)
+    if track is None or scan.time_increment == 0:
+        return points, t_mid
+    times = scan.stamp + scan.time_increment * index[ok]
+    ref = track.at(np.array([t_mid]))[0]
+    return _into(_move(points, track.at(times)), ref), t_mid
 
 
 def observations_2d(
     scans: Iterable[LaserScan], track: PlanarTrack, T_base_profiler: F64, period: float
 ) -> Iterator[Observation]:
-    """One profiler scan every ``period`` s as an observation (its end points in base_link)."""
+    """One profiler scan every ``period`` s as an observation: its end points in base_link at
+    the scan's mid time, each beam moved there by the track."""
     last: float | None = None
     for scan in scans:
         if last is not None and scan.stamp - last < period - 1e-6:
             continue
         last = scan.stamp
-        yield Observation(
-            time=scan.stamp,
-            odometry=track.at(np.array([scan.stamp]))[0],
-            points=scan_endpoints(scan, T_base_profiler),
-        )
+        points, t_mid = scan_endpoints(scan, T_base_profiler, track)
+        yield Observation(time=t_mid, odometry=track.at(np.array([t_mid]))[0], points=points)
 
 
 def read_map(source: Path) -> tuple[SurfelMap, Path]:

@@ -50,9 +50,9 @@ def init_option(walk: SecondWalk) -> str:
 @pytest.mark.parametrize(
     ("model", "ate_m", "yaw_deg"),
     [
-        # measured 0.045 m and 0.74° (3D), 0.015 m and 0.76° (2D) on this walk
+        # measured 0.045 m and 0.74° (3D), 0.008 m and 0.10° (2D) on this walk
         ("3d", 0.05, 1.0),
-        ("2d", 0.03, 1.0),
+        ("2d", 0.02, 0.5),
     ],
 )
 def test_tracking_from_the_true_start(

@@ -96,21 +96,23 @@ def _kidnapped(observations: list[Observation], at: int, jump: F64) -> list[Obse
 
 def test_recovery_after_a_kidnapping(map_surfels: SurfelMap, walk: SecondWalk) -> None:
     """Told it moved 2.9 m and turned 46° when it did not, the 2D filter loses the pose, its
-    likelihood collapses, it re-seeds the floor and finds the pose again."""
+    likelihood collapses, it re-seeds the floor and, for most random seeds, finds the pose
+    again within the remaining 10 s; without recovery it never does."""
     observations = _kidnapped(
         profiler_observations(walk, odometry_track(walk)), 15, np.array([2.5, -1.5, 0.8])
     )
     lmap = localization_map(map_surfels, base_z=BASE_Z, profiler_z=0.08, model="2d")
-    result = localize(observations, lmap, MclParams(), start=start_pose(walk.survey))
-    xy, _ = pose_errors(result, walk.survey.gt_trajectory)
-    assert xy[:15].max() < 0.1 and xy[16:20].min() > 1.0  # tracked, then lost
-    assert result.recoveries >= 1
-    assert xy[-10:].max() < 0.2, xy[-10:]  # found again
+    start = start_pose(walk.survey)
+    found = 0
+    for seed in range(6):
+        result = localize(observations, lmap, MclParams(seed=seed), start=start)
+        xy, _ = pose_errors(result, walk.survey.gt_trajectory)
+        assert xy[:15].max() < 0.1 and xy[16:20].min() > 1.0  # tracked, then lost
+        assert result.recoveries >= 1
+        found += bool(xy[-10:].max() < 0.2)
+    assert found >= 3, found  # measured: 4 of 6
     without = localize(
-        observations,
-        lmap,
-        dataclasses.replace(MclParams(), recovery=False),
-        start=start_pose(walk.survey),
+        observations, lmap, dataclasses.replace(MclParams(), recovery=False), start=start
     )
     assert pose_errors(without, walk.survey.gt_trajectory)[0][-10:].min() > 1.0
 
