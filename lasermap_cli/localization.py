@@ -51,6 +51,7 @@ __all__ = [
     "observations_2d",
     "observations_3d",
     "read_map",
+    "slam2d_track",
     "track_from_matrices",
 ]
 
@@ -236,8 +237,8 @@ def localize_log(
             motion = f"wheel odometry ({found.source})"
             track = track_from_matrices(found.times, found.T_odom_body @ found.T_body_base)
         else:
-            motion = "slam2d scan-to-scan tracking of the profiler"
-            track = _slam2d_track(scans, T_base_profiler)
+            motion = "slam2d tracking of the profiler (no odometry in the log)"
+            track = slam2d_track(scans, T_base_profiler)
         if model == "3d":
             scanner = sensors.require_scanner()
             if scanner.kind != "pointcloud2":
@@ -269,7 +270,7 @@ def localize_log(
     return section
 
 
-def _slam2d_track(scans: list[LaserScan], T_base_profiler: F64) -> PlanarTrack:
+def slam2d_track(scans: list[LaserScan], T_base_profiler: F64) -> PlanarTrack:
     """base_link's track from slam2d over the profiler's scans (a walking rig has no wheels)."""
     result = run_slam2d(
         iter(scans), Slam2dParams(), initial_pose=profiler_start_pose(T_base_profiler)

@@ -11,9 +11,9 @@ from scipy.spatial.transform import Rotation
 
 from lasermap_cli.localization import (
     PlanarTrack,
-    _slam2d_track,
     observations_2d,
     observations_3d,
+    slam2d_track,
     track_from_matrices,
 )
 from lasermap_cli.localize import (
@@ -119,7 +119,7 @@ def test_recovery_after_a_kidnapping(map_surfels: SurfelMap, walk: SecondWalk) -
 
 def test_motion_from_slam2d_without_odometry(map_surfels: SurfelMap, walk: SecondWalk) -> None:
     T_base_profiler = walk.survey.gt_rig.sensor("profiler").T_base_sensor
-    track = _slam2d_track(walk.survey.profiler_scans, T_base_profiler)
+    track = slam2d_track(walk.survey.profiler_scans, T_base_profiler)
     observations = list(observations_2d(walk.survey.profiler_scans, track, T_base_profiler, 0.2))
     lmap = localization_map(map_surfels, base_z=BASE_Z, profiler_z=0.08, model="2d")
     result = localize(observations, lmap, MclParams(), start=start_pose(walk.survey))
