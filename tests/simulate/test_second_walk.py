@@ -3,8 +3,13 @@ start and direction on the route, and the first walk's outputs unchanged by the 
 
 from __future__ import annotations
 
-import numpy as np
+import json
+from pathlib import Path
 
+import numpy as np
+import pytest
+
+from lasermap_cli.cli import main
 from lasermap_cli.simulate import preset_config, simulate_survey
 
 
@@ -31,3 +36,28 @@ def test_a_first_walk_is_unchanged_by_the_option() -> None:
     assert plain.config.scene_seed is None
     dumped = plain.config.model_dump()
     assert dumped["scene_seed"] is None and dumped["scene_route"] is None
+
+
+def _run(args: list[str]) -> int:
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    return int(exc.value.code or 0)
+
+
+def test_the_command_writes_a_second_walk_in_the_first_walks_frame(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    common = ["--preset", "tiny", "--duration", "2", "--people", "0", "--format", "mcap"]
+    first, second = tmp_path / "first", tmp_path / "second"
+    assert _run(["simulate", "-o", str(first), *common, "--seed", "1"]) == 0
+    assert _run(["simulate", "-o", str(second), *common, "--scene-seed", "1", "--seed", "2"]) == 0
+    # the building is written where the first walk's frame has it
+    assert (first / "gt_scene.ply").read_bytes() == (second / "gt_scene.ply").read_bytes()
+    one = json.loads((first / "survey.json").read_text())
+    two = json.loads((second / "survey.json").read_text())
+    assert "scene_seed" not in one["config"] and two["config"]["scene_seed"] == 1
+    assert "first walk (seed 1" in two["frames"]["world"]
+    capsys.readouterr()
+    assert _run(["simulate", "-o", str(tmp_path / "bad"), *common, "--scene-route", "moon"]) == 3
+    err = capsys.readouterr().err
+    assert "scene_route" in err and len(err.strip().splitlines()) == 1, err
