@@ -8,6 +8,10 @@ images are PNG, either plain (16-bit millimetres) or ROS ``compressedDepth``: a 
 (int32 format, float32 depthQuantA, depthQuantB) before the PNG, where a ``32FC1`` image holds
 quantised inverse depth ``q = A / depth + B`` (``depth = A / (q − B)``, q = 0: no return) and a
 ``16UC1`` image millimetres. PNG decoding uses Pillow. Anything else is a one-line `LogError`.
+
+Colour cameras: raw ``rgb8``, ``bgr8``, ``rgba8``, ``bgra8`` and ``mono8`` images and JPEG or
+PNG ``CompressedImage``s become a `ColourImage` of (H, W, 3) uint8 RGB (grey repeated for
+mono8), so that colouring a cloud never depends on how the camera was recorded.
 """
 
 from __future__ import annotations
@@ -29,13 +33,19 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CAMERA_INFO",
+    "COLOUR_ENCODINGS",
     "COMPRESSED_IMAGE",
     "DEPTH_ENCODINGS",
     "IMAGE",
     "CameraInfo",
+    "ColourImage",
     "DepthImage",
     "camera_info_topic",
+    "colour_images",
     "decode_camera_info",
+    "decode_colour",
+    "decode_colour_image",
+    "decode_compressed_colour",
     "decode_compressed_depth",
     "decode_depth",
     "decode_depth_image",
@@ -53,6 +63,15 @@ DEPTH_ENCODINGS: dict[str, tuple[str, float]] = {
     "mono16": ("u2", 1e-3),
     "32fc1": ("f4", 1.0),
 }
+#: raw colour encodings → (channels, RGB channel order within a pixel)
+COLOUR_ENCODINGS: dict[str, tuple[int, tuple[int, ...]]] = {
+    "rgb8": (3, (0, 1, 2)),
+    "bgr8": (3, (2, 1, 0)),
+    "rgba8": (4, (0, 1, 2)),
+    "bgra8": (4, (2, 1, 0)),
+    "mono8": (1, (0, 0, 0)),
+}
+_JPEG_MAGIC = b"\xff\xd8\xff"
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 _DEPTH_HEADER = struct.Struct("<iff")  # compressed_depth_image_transport ConfigHeader
 
@@ -89,6 +108,21 @@ class CameraInfo:
     @property
     def distorted(self) -> bool:
         return any(d != 0.0 for d in self.D)
+
+
+@dataclass(frozen=True)
+class ColourImage:
+    """One colour image: ``rgb`` (H, W, 3) uint8; ``stamp`` the header stamp (s);
+    ``frame_id`` the optical frame."""
+
+    stamp: float
+    frame_id: str
+    rgb: NDArray[np.uint8]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        h, w = self.rgb.shape[:2]
+        return int(h), int(w)
 
 
 def _field(msg: Any, lower: str) -> Any:
@@ -232,7 +266,74 @@ def decode_compressed_depth(msg: Any) -> DepthImage:
     return DepthImage(stamp, frame, depth)
 
 
+def decode_colour(
+    data: NDArray[np.uint8],
+    *,
+    width: int,
+    height: int,
+    encoding: str,
+    step: int | None = None,
+    what: str = "Image",
+) -> NDArray[np.uint8]:
+    """Raw colour bytes (`COLOUR_ENCODINGS`) → (height, width, 3) uint8 RGB."""
+    known = COLOUR_ENCODINGS.get(encoding.strip().lower())
+    if known is None:
+        raise LogError(
+            f"{what}: encoding {encoding!r} is not a colour image (lasermap reads "
+            f"{', '.join(COLOUR_ENCODINGS)}, or JPEG/PNG CompressedImage)"
+        )
+    channels, order = known
+    row = width * channels
+    rows = _rows(np.asarray(data, dtype=np.uint8).reshape(-1), height, row, step or row, what)
+    pixels = np.ascontiguousarray(rows).reshape(height, width, channels)
+    return np.ascontiguousarray(pixels[:, :, list(order)])
+
+
+def decode_colour_image(msg: Any) -> ColourImage:
+    """``sensor_msgs/Image`` (rgb8, bgr8, rgba8, bgra8, mono8) → `ColourImage`."""
+    stamp = stamp_seconds(msg.header.stamp)
+    frame = frame_name(msg.header.frame_id)
+    rgb = decode_colour(
+        np.asarray(msg.data, dtype=np.uint8),
+        width=int(msg.width),
+        height=int(msg.height),
+        encoding=str(msg.encoding),
+        step=int(msg.step),
+        what=f"Image in frame {frame!r} at {stamp:.3f} s",
+    )
+    return ColourImage(stamp, frame, rgb)
+
+
+def decode_compressed_colour(msg: Any) -> ColourImage:
+    """``sensor_msgs/CompressedImage`` holding a JPEG or PNG → `ColourImage` (Pillow decodes
+    to RGB whatever the ``format`` string says: image_transport writes true colours)."""
+    from PIL import Image, UnidentifiedImageError
+
+    stamp = stamp_seconds(msg.header.stamp)
+    frame = frame_name(msg.header.frame_id)
+    what = f"CompressedImage in frame {frame!r} at {stamp:.3f} s"
+    data = bytes(np.asarray(msg.data, dtype=np.uint8))
+    if not (data.startswith(_JPEG_MAGIC) or data.startswith(_PNG_MAGIC)):
+        raise LogError(f"{what}: format {str(msg.format)!r} holds neither a JPEG nor a PNG")
+    try:
+        with Image.open(io.BytesIO(data)) as img:
+            if img.mode in ("I;16", "I;16B", "I", "F"):
+                raise LogError(f"{what}: a {img.mode} image is depth, not colour")
+            rgb = np.asarray(img.convert("RGB"), dtype=np.uint8)
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as err:
+        raise LogError(f"{what}: cannot decode the image ({' '.join(str(err).split())})") from err
+    return ColourImage(stamp, frame, np.ascontiguousarray(rgb))
+
+
 # ------------------------------------------------------------------------------ from a log
+
+
+def colour_images(log: Log, topic: str) -> Iterator[ColourImage]:
+    """The colour images of ``topic`` (Image or CompressedImage) as `ColourImage`s."""
+    info = log.topic(topic, (IMAGE, COMPRESSED_IMAGE))
+    decode = decode_colour_image if info.msgtype == IMAGE else decode_compressed_colour
+    for _, _, msg in log.messages(topic):
+        yield decode(msg)
 
 
 def depth_images(log: Log, topic: str) -> Iterator[DepthImage]:
