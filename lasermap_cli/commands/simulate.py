@@ -101,6 +101,30 @@ def simulate(
         help="Its frames per second (each costs a ray cast per pixel).",
         rich_help_panel="Depth camera",
     ),
+    rgb_camera: bool = typer.Option(
+        False,
+        "--rgb-camera",
+        help="Add a colour camera (78° pinhole with plumb-bob distortion, Image + CameraInfo on "
+        "/camera/color/…, its tf) for `lasermap colorize`.",
+        rich_help_panel="Colour camera",
+    ),
+    rgb_size: str = typer.Option(
+        "192x108", "--rgb-size", help="Its image size WxH, px.", rich_help_panel="Colour camera"
+    ),
+    rgb_rate: float = typer.Option(
+        10.0,
+        "--rgb-rate",
+        min=0.1,
+        max=60.0,
+        help="Its frames per second.",
+        rich_help_panel="Colour camera",
+    ),
+    rgb_encoding: str = typer.Option(
+        "rgb8",
+        "--rgb-encoding",
+        help="rgb8, bgr8, mono8 (Image) or jpeg, png (CompressedImage).",
+        rich_help_panel="Colour camera",
+    ),
     compression: str = typer.Option(
         "none",
         "--compression",
@@ -148,6 +172,13 @@ def simulate(
         except ValueError as err:
             raise ConfigError(f"--depth-size takes WxH, e.g. 512x424, not {depth_size!r}") from err
         camera = {"width": width, "height": height, "rate": depth_rate}
+    colour = None
+    if rgb_camera:
+        try:
+            width, height = (int(v) for v in rgb_size.lower().split("x"))
+        except ValueError as err:
+            raise ConfigError(f"--rgb-size takes WxH, e.g. 192x108, not {rgb_size!r}") from err
+        colour = {"width": width, "height": height, "rate": rgb_rate, "encoding": rgb_encoding}
     config = preset_config(
         preset,
         seed=seed,
@@ -162,6 +193,7 @@ def simulate(
         scanner_clock_offset=scanner_clock_offset,
         depth_camera=camera,
         hard_cases=hard_cases or None,
+        rgb_camera=colour,
     )
     with stage_clock() as clock:
         rate_3d = config.scanner_slice_rate if variant == "rotating" else config.actuated_rate

@@ -9,7 +9,7 @@ from pydantic import Field
 from lasermap_cli.config.base import StageConfig, validate
 from lasermap_cli.errors import ConfigError
 
-__all__ = ["PRESETS", "DepthCameraConfig", "SurveyConfig", "preset_config"]
+__all__ = ["PRESETS", "DepthCameraConfig", "RgbCameraConfig", "SurveyConfig", "preset_config"]
 
 
 class DepthCameraConfig(StageConfig):
@@ -49,6 +49,37 @@ class DepthCameraConfig(StageConfig):
     )
     rotation_rpy_deg: tuple[float, float, float] = Field(
         (0.0, 8.0, 0.0), description="camera_link roll, pitch (positive: down), yaw in base_link"
+    )
+
+
+class RgbCameraConfig(StageConfig):
+    """A colour camera on the rig (``Image`` or ``CompressedImage`` + ``CameraInfo``): a
+    pinhole with plumb-bob distortion whose pixels take the colour of the scene's material
+    they see (`simulate.camera.MATERIAL_RGB`), with a texture and pixel noise."""
+
+    width: int = Field(192, ge=8, description="image width, px (1920 scaled down)")
+    height: int = Field(108, ge=8, description="image height, px (1080 scaled down)")
+    hfov_deg: float = Field(78.0, gt=10, lt=170, description="horizontal field of view, deg")
+    rate: float = Field(30.0, gt=0, le=60, description="frames per second")
+    distortion: tuple[float, float, float, float, float] = Field(
+        (-0.08, 0.02, 0.0005, -0.0003, 0.0),
+        description="plumb-bob k1 k2 p1 p2 k3 of the lens (the images are distorted)",
+    )
+    texture: float = Field(12.0, ge=0, le=60, description="texture amplitude, RGB levels")
+    noise: float = Field(3.0, ge=0, le=60, description="pixel noise sigma, RGB levels")
+    max_range: float = Field(30.0, gt=0, description="farther surfaces show black, m")
+    encoding: Literal["rgb8", "bgr8", "mono8", "jpeg", "png"] = Field(
+        "rgb8", description="raw Image encoding, or a JPEG/PNG CompressedImage"
+    )
+    topic: str = Field("/camera/color/image_raw", min_length=1, description="image topic")
+    info_topic: str = Field(
+        "/camera/color/camera_info", min_length=1, description="CameraInfo topic"
+    )
+    translation: tuple[float, float, float] = Field(
+        (0.15, 0.0, 0.3), description="rgb_camera_link in base_link, m"
+    )
+    rotation_rpy_deg: tuple[float, float, float] = Field(
+        (0.0, 10.0, 0.0), description="rgb_camera_link roll, pitch (down), yaw in base_link"
     )
 
 
@@ -136,6 +167,10 @@ class SurveyConfig(StageConfig):
     # optional depth camera (off by default: the logs without it stay byte-identical)
     depth_camera: DepthCameraConfig | None = Field(
         None, description="a depth camera on the rig (Image + CameraInfo topics), or none"
+    )
+
+    rgb_camera: RgbCameraConfig | None = Field(
+        None, description="a colour camera on the rig (Image/CompressedImage + CameraInfo), or none"
     )
 
     # the scene (off by default: the logs without it stay byte-identical)

@@ -26,7 +26,12 @@ from lasermap_cli.geometry.trajectory import Trajectory
 from lasermap_cli.io.grids import OccupancyGrid
 from lasermap_cli.io.records import JointStateSample, LaserScan, OdometrySample, PointSlice
 from lasermap_cli.io.rig import Actuation, Rig, SensorMount
-from lasermap_cli.simulate.camera import DepthFrame, simulate_depth_camera
+from lasermap_cli.simulate.camera import (
+    DepthFrame,
+    RgbFrame,
+    simulate_depth_camera,
+    simulate_rgb_camera,
+)
 from lasermap_cli.simulate.config import SurveyConfig
 from lasermap_cli.simulate.motion import PeopleModel, carrier_trajectory
 from lasermap_cli.simulate.odometry import wheel_odometry
@@ -82,6 +87,7 @@ class SimulatedSurvey:
     actuated_scans: list[LaserScan] = field(default_factory=list)  # variant "actuated" only
     odometry: list[OdometrySample] = field(default_factory=list)  # config.odometry_rate > 0
     depth_frames: list[DepthFrame] = field(default_factory=list)  # config.depth_camera set
+    rgb_frames: list[RgbFrame] = field(default_factory=list)  # config.rgb_camera set
     summary: dict[str, Any] = field(default_factory=dict)
 
 
@@ -385,6 +391,17 @@ def simulate_survey(
         if config.depth_camera is not None
         else []
     )
+    rgb_frames = (  # the 10th stream (the 9th is a second walk's): the others draw as before
+        simulate_rgb_camera(
+            scene,
+            trajectory,
+            config.rgb_camera,
+            np.random.default_rng(np.random.SeedSequence(config.seed).spawn(10)[9]),
+            progress=progress,
+        )
+        if config.rgb_camera is not None
+        else []
+    )
     summary: dict[str, Any] = {
         "walk": walk,
         "world_from_building": {"x": x0, "y": y0, "yaw_deg": math.degrees(yaw0)},
@@ -398,6 +415,8 @@ def simulate_survey(
     }
     if config.depth_camera is not None:  # a new key only when used: old survey.json unchanged
         summary["depth_frames"] = len(depth_frames)
+    if config.rgb_camera is not None:
+        summary["rgb_frames"] = len(rgb_frames)
     return SimulatedSurvey(
         config=config,
         gt_trajectory=trajectory,
@@ -411,5 +430,6 @@ def simulate_survey(
         actuated_scans=actuated,
         odometry=odometry,
         depth_frames=depth_frames,
+        rgb_frames=rgb_frames,
         summary=summary,
     )

@@ -30,10 +30,15 @@ from lasermap_cli.io.trajectories import write_tum
 from lasermap_cli.simulate.camera import (
     CAMERA_FRAME,
     OPTICAL_FRAME,
+    RGB_CAMERA_FRAME,
+    RGB_OPTICAL_FRAME,
     T_LINK_OPTICAL,
     DepthFrame,
+    RgbFrame,
     T_base_link,
+    T_base_rgb_link,
     camera_info,
+    rgb_camera_info,
 )
 from lasermap_cli.simulate.survey import JOINT_TOPIC, ODOMETRY_TOPIC, SimulatedSurvey
 
@@ -95,6 +100,7 @@ class _Messages:
         self.Twist = t["geometry_msgs/msg/Twist"]
         self.TwistWithCovariance = t["geometry_msgs/msg/TwistWithCovariance"]
         self.Image = t["sensor_msgs/msg/Image"]
+        self.CompressedImage = t["sensor_msgs/msg/CompressedImage"]
         self.CameraInfo = t["sensor_msgs/msg/CameraInfo"]
         self.RegionOfInterest = t["sensor_msgs/msg/RegionOfInterest"]
         self._seq = 0
@@ -210,6 +216,39 @@ class _Messages:
             data=np.frombuffer(raw.tobytes(), dtype=np.uint8),
         )
 
+    def rgb_image(self, frame: RgbFrame, encoding: str) -> Any:
+        """A raw rgb8/bgr8/mono8 ``Image`` or a JPEG/PNG ``CompressedImage`` of ``frame``."""
+        h, w, _ = frame.rgb.shape
+        header = self.header(frame.stamp, RGB_OPTICAL_FRAME)
+        if encoding in ("jpeg", "png"):
+            import io
+
+            from PIL import Image
+
+            buffer = io.BytesIO()
+            Image.fromarray(frame.rgb, "RGB").save(
+                buffer, format=encoding.upper(), **({"quality": 95} if encoding == "jpeg" else {})
+            )
+            data = np.frombuffer(buffer.getvalue(), dtype=np.uint8)
+            return self.CompressedImage(
+                header=header, format=f"rgb8; {encoding} compressed bgr8", data=data
+            )
+        if encoding == "mono8":
+            grey = frame.rgb.astype(np.float64) @ np.array([0.299, 0.587, 0.114])
+            raw = np.clip(np.rint(grey), 0, 255).astype(np.uint8)
+        else:
+            raw = frame.rgb[:, :, ::-1] if encoding == "bgr8" else frame.rgb
+        raw = np.ascontiguousarray(raw)
+        return self.Image(
+            header=header,
+            height=h,
+            width=w,
+            encoding=encoding,
+            is_bigendian=0,
+            step=raw.nbytes // h,
+            data=np.frombuffer(raw.tobytes(), dtype=np.uint8),
+        )
+
     def camera_info(self, stamp: float, info: Any) -> Any:
         """A ``sensor_msgs/CameraInfo`` (ROS 1 names its arrays in capitals)."""
         P = np.zeros((3, 4))
@@ -224,7 +263,7 @@ class _Messages:
             arrays = {key.upper(): value for key, value in arrays.items()}
         roi = self.RegionOfInterest(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
         return self.CameraInfo(
-            header=self.header(stamp, OPTICAL_FRAME),
+            header=self.header(stamp, info.frame_id),
             height=info.height,
             width=info.width,
             distortion_model=info.distortion_model,
@@ -264,12 +303,19 @@ def _topics(survey: SimulatedSurvey) -> dict[str, tuple[str, str]]:
     if camera is not None and survey.depth_frames:
         topics["depth"] = (camera.topic, "sensor_msgs/msg/Image")
         topics["camera_info"] = (camera.info_topic, "sensor_msgs/msg/CameraInfo")
+    rgb = survey.config.rgb_camera
+    if rgb is not None and survey.rgb_frames:
+        kind = "CompressedImage" if rgb.encoding in ("jpeg", "png") else "Image"
+        topics["rgb"] = (rgb.topic, f"sensor_msgs/msg/{kind}")
+        topics["rgb_info"] = (rgb.info_topic, "sensor_msgs/msg/CameraInfo")
     return topics
 
 
-def _static_transforms(rig: Rig, messages: _Messages, stamp: float, camera: Any = None) -> Any:
+def _static_transforms(
+    rig: Rig, messages: _Messages, stamp: float, camera: Any = None, rgb: Any = None
+) -> Any:
     """Every sensor's mount, an actuated laser's link on the part its motor turns, and the
-    depth camera's mount and optical frame (true, as the profiler's) when it has one."""
+    cameras' mounts and optical frames (true, as the profiler's) when it has them."""
     transforms = [
         messages.transform(stamp, rig.base_frame, m.frame, m.T_base_sensor)
         for m in rig.sensors.values()
@@ -285,6 +331,13 @@ def _static_transforms(rig: Rig, messages: _Messages, stamp: float, camera: Any 
             messages.transform(stamp, rig.base_frame, CAMERA_FRAME, T_base_link(camera))
         )
         transforms.append(messages.transform(stamp, CAMERA_FRAME, OPTICAL_FRAME, T_LINK_OPTICAL))
+    if rgb is not None:
+        transforms.append(
+            messages.transform(stamp, rig.base_frame, RGB_CAMERA_FRAME, T_base_rgb_link(rgb))
+        )
+        transforms.append(
+            messages.transform(stamp, RGB_CAMERA_FRAME, RGB_OPTICAL_FRAME, T_LINK_OPTICAL)
+        )
     return messages.tf(transforms)
 
 
@@ -292,7 +345,8 @@ def _stream(survey: SimulatedSurvey, messages: _Messages) -> Iterator[tuple[floa
     """(stamp, key, message) in time order; the guess extrinsics first on /tf_static."""
     t0 = survey.gt_trajectory.start
     camera = survey.config.depth_camera if survey.depth_frames else None
-    yield t0, "tf_static", _static_transforms(survey.guess_rig, messages, t0, camera)
+    rgb = survey.config.rgb_camera if survey.rgb_frames else None
+    yield t0, "tf_static", _static_transforms(survey.guess_rig, messages, t0, camera, rgb)
 
     def gen_scans(key: str, scans: list[LaserScan]) -> Iterator[tuple[float, str, Any]]:
         for s in scans:
@@ -320,10 +374,18 @@ def _stream(survey: SimulatedSurvey, messages: _Messages) -> Iterator[tuple[floa
             yield f.stamp, "camera_info", f
             yield f.stamp, "depth", f
 
+    def gen_rgb() -> Iterator[tuple[float, str, Any]]:
+        for f in survey.rgb_frames:
+            yield f.stamp, "rgb_info", f
+            yield f.stamp, "rgb", f
+
     parts = [gen_scans("profiler", survey.profiler_scans), gen_slices(), gen_odometry()]
     if camera is not None:
         parts.append(gen_depth())
         info = camera_info(camera)
+    if rgb is not None:
+        parts.append(gen_rgb())
+        info_rgb = rgb_camera_info(rgb)
     if survey.actuated_scans:
         parts += [gen_scans("actuated", survey.actuated_scans), gen_joints()]
     actuated = survey.gt_rig.sensors.get("actuated")
@@ -341,6 +403,11 @@ def _stream(survey: SimulatedSurvey, messages: _Messages) -> Iterator[tuple[floa
             yield stamp, key, messages.depth_image(record, camera.encoding)
         elif key == "camera_info":
             yield stamp, key, messages.camera_info(stamp, info)
+        elif key == "rgb":
+            assert rgb is not None
+            yield stamp, key, messages.rgb_image(record, rgb.encoding)
+        elif key == "rgb_info":
+            yield stamp, key, messages.camera_info(stamp, info_rgb)
         else:  # the motor transform mount -> moving part (the laser itself when flat)
             assert actuated is not None and actuated.actuation is not None
             T = np.eye(4)
@@ -532,7 +599,7 @@ def write_ply_mesh(
 
 def message_count(survey: SimulatedSurvey) -> int:
     n = 1 + len(survey.profiler_scans) + len(survey.scanner_slices) + len(survey.odometry)
-    n += 2 * len(survey.depth_frames)
+    n += 2 * len(survey.depth_frames) + 2 * len(survey.rgb_frames)
     return n + len(survey.actuated_scans) + 2 * len(survey.joint_states)
 
 
@@ -635,6 +702,8 @@ def _unset_optional(survey: SimulatedSurvey) -> set[str]:
         unset.add("profiler_tilt_deg")
     if config.scanner_clock_offset == 0.0:
         unset.add("scanner_clock_offset")
+    if config.rgb_camera is None:
+        unset.add("rgb_camera")
     return unset
 
 
