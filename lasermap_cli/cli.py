@@ -25,6 +25,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("simulate", "simulate", "simulate"),
     ("slam2d", "slam2d", "slam2d"),
     ("depth2scan", "depth2scan", "depth2scan"),
+    ("colorize", "colorize", "colorize"),
     ("unwind", "unwind", "unwind"),
     ("calibrate", "calibrate", "calibrate"),
     ("refine", "refine", "refine"),

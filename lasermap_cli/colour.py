@@ -1,0 +1,340 @@
+"""Colour for a laser cloud from a camera (paper 001, §4: RGB data fused with the LIDAR points).
+
+A point takes its colour from the images taken near its own time (``window``): the camera's
+pose at each image's stamp is the trajectory's base pose times the camera extrinsic,
+``T_map_optical(t) = T_map_base(t) · T_base_optical``. Each image
+
+1. projects the cloud, thinned to ``occluder_voxel``, through the pinhole and its lens model
+   (plumb-bob / rational polynomial, or equidistant) into a z-buffer of ``zbuffer_px``-pixel
+   cells (nearest depth per cell; an empty cell takes its 3×3 neighbourhood's nearest, so a
+   sparse near surface still hides what lies behind it);
+2. projects the points of the window; a point deeper than its cell's z-buffer by more than
+   ``occlusion_margin + occlusion_fraction · depth`` lies behind a nearer surface and takes
+   nothing from this image;
+3. offers its pixel's colour with the weight ``w = cos(incidence) / depth² · (1 − ½|Δt|/window)``:
+   head-on, near and recent views see the surface sharpest. The incidence comes from the
+   z-buffer's own surface (its neighbouring cells' back-projected points).
+
+Each point keeps its ``views`` heaviest offers and blends them by weight; a point no image
+offered anything keeps no colour (``views == 0``). Memory is O(points · views), images are
+streamed (`Colourizer.add`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from lasermap_cli.errors import LogError
+from lasermap_cli.geometry.se3 import invert
+from lasermap_cli.geometry.trajectory import Trajectory
+from lasermap_cli.io.images import CameraInfo, ColourImage
+
+__all__ = ["ColourParams", "ColourResult", "Colourizer", "LensModel", "colourize"]
+
+F64 = NDArray[np.float64]
+_RADIAL = ("plumb_bob", "rational_polynomial")
+_FISHEYE = ("equidistant",)
+
+
+@dataclass(frozen=True)
+class ColourParams:
+    """Parameters of `Colourizer` (see the module docstring)."""
+
+    window: float = 1.0  # s: images this near a point's time may colour it
+    views: int = 3  # heaviest views blended per point
+    min_depth: float = 0.2  # m: nearer points are not coloured (and do not occlude)
+    max_depth: float = 10.0  # m: a camera's colour farther away is too coarse to trust
+    zbuffer_px: int = 4  # z-buffer cell size, image pixels (a sparse cloud needs coarse cells)
+    occlusion_margin: float = 0.10  # m
+    occlusion_fraction: float = 0.05  # of the depth: the z-buffer cell's own depth spread
+    occluder_voxel: float = 0.05  # m: the cloud thinned to this builds the z-buffers
+    min_incidence_cos: float = 0.05  # views more grazing than this (cos) offer nothing
+    time_offset: float = 0.0  # s added to the image stamps (camera clock → log clock)
+
+
+@dataclass(frozen=True)
+class ColourResult:
+    """Per point: ``rgb`` (N, 3) uint8 (0 where none), ``views`` (N,) uint8 images blended;
+    ``images`` used, ``offered`` point-views in a frustum, ``occluded`` of them hidden."""
+
+    rgb: NDArray[np.uint8]
+    views: NDArray[np.uint8]
+    images: int
+    offered: int
+    occluded: int
+
+    @property
+    def coloured(self) -> NDArray[np.bool_]:
+        return self.views > 0
+
+
+class LensModel:
+    """A camera's projection ``p_optical → (u, v)`` with its lens distortion (ROS CameraInfo).
+
+    Distortion is only trusted inside the image's own undistorted extent (``r²`` of its
+    corners, with a margin): beyond it the polynomial folds back and far-off points would land
+    on the image."""
+
+    def __init__(self, info: CameraInfo) -> None:
+        model = info.distortion_model
+        if info.distorted and model not in _RADIAL + _FISHEYE:
+            raise LogError(
+                f"CameraInfo of {info.frame_id!r}: distortion model {model!r} is not supported "
+                f"({', '.join(_RADIAL + _FISHEYE)})"
+            )
+        self.info = info
+        self.width, self.height = int(info.width), int(info.height)
+        self.K = np.asarray(info.K, dtype=np.float64)
+        self.model = model if info.distorted else "none"
+        self.D = tuple([*info.D, *([0.0] * 8)][:8])
+        corners_u = np.array([0.0, info.width - 1.0, 0.0, info.width - 1.0])
+        corners_v = np.array([0.0, 0.0, info.height - 1.0, info.height - 1.0])
+        x, y = self._normalised(corners_u, corners_v)
+        self.r2_limit = float(np.max(x * x + y * y)) * 1.5
+
+    def _normalised(self, u: F64, v: F64) -> tuple[F64, F64]:
+        """Undistorted normalised coordinates of pixels (for the validity limit only)."""
+        K = self.K
+        y_d = (v - K[1, 2]) / K[1, 1]
+        x_d = (u - K[0, 2] - K[0, 1] * y_d) / K[0, 0]
+        if self.model in _RADIAL:
+            from lasermap_cli.depth2scan import undistort_normalized
+
+            return undistort_normalized(x_d, y_d, self.D, self.model)
+        if self.model in _FISHEYE:
+            theta_d = np.hypot(x_d, y_d)
+            theta = theta_d.copy()
+            k1, k2, k3, k4 = self.D[:4]
+            for _ in range(20):  # θ_d = θ(1 + k1θ² + k2θ⁴ + k3θ⁶ + k4θ⁸), Newton-free fixed point
+                t2 = theta * theta
+                theta = theta_d / (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
+            scale = np.where(theta_d > 0, np.tan(theta) / np.maximum(theta_d, 1e-12), 1.0)
+            return x_d * scale, y_d * scale
+        return x_d, y_d
+
+    def project(self, p: F64) -> tuple[F64, F64, NDArray[np.bool_]]:
+        """(u, v) pixel coordinates of optical-frame points ``p`` (N, 3), and whether each is
+        in front of the camera, inside the lens model's valid extent and on the image."""
+        z = p[:, 2]
+        front = z > 1e-6
+        zs = np.where(front, z, 1.0)
+        x, y = p[:, 0] / zs, p[:, 1] / zs
+        r2 = x * x + y * y
+        ok = front & (r2 <= self.r2_limit)
+        k1, k2, p1, p2, k3, k4, k5, k6 = self.D
+        if self.model in _RADIAL:
+            g = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+            xd = x * g + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+            yd = y * g + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+        elif self.model in _FISHEYE:
+            r = np.sqrt(r2)
+            theta = np.arctan(r)
+            t2 = theta * theta
+            c1, c2, c3, c4 = self.D[:4]
+            theta_d = theta * (1 + t2 * (c1 + t2 * (c2 + t2 * (c3 + t2 * c4))))
+            scale = np.where(r > 1e-12, theta_d / np.maximum(r, 1e-12), 1.0)
+            xd, yd = x * scale, y * scale
+        else:
+            xd, yd = x, y
+        K = self.K
+        u = K[0, 0] * xd + K[0, 1] * yd + K[0, 2]
+        v = K[1, 1] * yd + K[1, 2]
+        ok &= (u > -0.5) & (u < self.width - 0.5) & (v > -0.5) & (v < self.height - 0.5)
+        return u, v, ok
+
+
+@njit(cache=True, nogil=True)
+def _zbuffer(
+    cu: NDArray[np.int64], cv: NDArray[np.int64], z: NDArray[np.float32], h: int, w: int
+) -> NDArray[np.float32]:
+    """Nearest depth per cell; an empty cell takes the nearest of its 3×3 neighbourhood."""
+    buf = np.full((h, w), np.inf, dtype=np.float32)
+    for i in range(z.size):
+        if z[i] < buf[cv[i], cu[i]]:
+            buf[cv[i], cu[i]] = z[i]
+    out = buf.copy()
+    for r in range(h):
+        for c in range(w):
+            if buf[r, c] == np.inf:
+                best = np.float32(np.inf)
+                for dr in range(-1, 2):
+                    for dc in range(-1, 2):
+                        rr, cc = r + dr, c + dc
+                        if 0 <= rr < h and 0 <= cc < w and buf[rr, cc] < best:
+                            best = buf[rr, cc]
+                out[r, c] = best
+    return out
+
+
+def _incidence(buf: NDArray[np.float32], rays: F64) -> NDArray[np.float32]:
+    """cos(incidence) per z-buffer cell from its neighbours' back-projected points (0.5 where
+    the neighbourhood is incomplete: an unknown surface is neither head-on nor grazing)."""
+    h, w = buf.shape
+    P = buf[:, :, None].astype(np.float64) * rays.reshape(h, w, 3)
+    out = np.full((h, w), 0.5, dtype=np.float32)
+    if h < 3 or w < 3:
+        return out
+    with np.errstate(invalid="ignore"):
+        du = P[1:-1, 2:] - P[1:-1, :-2]
+        dv = P[2:, 1:-1] - P[:-2, 1:-1]
+        n = np.cross(du, dv)
+        c = P[1:-1, 1:-1]
+        cos = np.abs(np.einsum("ijk,ijk->ij", n, c)) / (
+            np.linalg.norm(n, axis=2) * np.linalg.norm(c, axis=2)
+        )
+    good = np.isfinite(cos)
+    inner = out[1:-1, 1:-1]
+    inner[good] = cos[good]
+    return out
+
+
+def _thin(xyz: F64, voxel: float) -> F64:
+    """One point per ``voxel`` cube (the first), the occluders of the z-buffers."""
+    if voxel <= 0 or len(xyz) == 0:
+        return xyz
+    keys = np.floor(xyz / voxel).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    return xyz[np.sort(first)]
+
+
+class Colourizer:
+    """Colours one cloud from a stream of images of one camera (see the module docstring).
+
+    ``xyz`` (N, 3) map-frame points with their times ``time`` (N,) (log seconds);
+    ``T_base_optical`` the camera's optical frame in the trajectory's base frame."""
+
+    def __init__(
+        self,
+        xyz: F64,
+        time: F64,
+        camera: CameraInfo,
+        T_base_optical: F64,
+        trajectory: Trajectory,
+        params: ColourParams | None = None,
+    ) -> None:
+        self.params = p = params or ColourParams()
+        if p.views < 1 or p.window <= 0 or p.zbuffer_px < 1:
+            raise ValueError("views ≥ 1, window > 0 and zbuffer_px ≥ 1 are needed")
+        self.xyz = np.asarray(xyz, dtype=np.float64)
+        self.time = np.asarray(time, dtype=np.float64)
+        if self.time.shape != (len(self.xyz),):
+            raise ValueError("one time per point is needed")
+        self.order = np.argsort(self.time, kind="stable")
+        self.sorted_time = self.time[self.order]
+        self.lens = LensModel(camera)
+        self.T_base_optical = np.asarray(T_base_optical, dtype=np.float64)
+        self.trajectory = trajectory
+        occluders = _thin(self.xyz, p.occluder_voxel)
+        self.occluders = occluders
+        self.tree = cKDTree(occluders) if len(occluders) else None
+        self.h = -(-self.lens.height // p.zbuffer_px)
+        self.w = -(-self.lens.width // p.zbuffer_px)
+        self.cell_rays = self._cell_rays()
+        n = len(self.xyz)
+        self.weights = np.zeros((n, p.views), dtype=np.float32)
+        self.colours = np.zeros((n, p.views, 3), dtype=np.uint8)
+        self.images = self.offered = self.occluded = 0
+
+    def _cell_rays(self) -> F64:
+        """The ray (``z = 1``) through each z-buffer cell's centre."""
+        s = self.params.zbuffer_px
+        v, u = np.mgrid[0 : self.h, 0 : self.w].astype(np.float64)
+        x, y = self.lens._normalised((u.ravel() + 0.5) * s - 0.5, (v.ravel() + 0.5) * s - 0.5)
+        return np.column_stack([x, y, np.ones_like(x)])
+
+    def _cells(self, u: F64, v: F64) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        s = self.params.zbuffer_px
+        cu = np.clip(np.rint(u).astype(np.int64) // s, 0, self.w - 1)
+        cv = np.clip(np.rint(v).astype(np.int64) // s, 0, self.h - 1)
+        return cu, cv
+
+    def add(self, image: ColourImage) -> int:
+        """Offer ``image``'s colours to the points near its time; the points it offered to."""
+        p = self.params
+        stamp = image.stamp + p.time_offset
+        if image.shape != (self.lens.height, self.lens.width):
+            raise LogError(
+                f"image at {image.stamp:.3f} s is {image.shape[1]}×{image.shape[0]}, its "
+                f"CameraInfo {self.lens.width}×{self.lens.height}"
+            )
+        if not (self.trajectory.start <= stamp <= self.trajectory.end) or self.tree is None:
+            return 0
+        T_map_optical = self.trajectory.interpolate_matrices(np.array([stamp]))[0]
+        T_map_optical = T_map_optical @ self.T_base_optical
+        T_optical_map = invert(T_map_optical)
+        R, t = T_optical_map[:3, :3], T_optical_map[:3, 3]
+        # z-buffer of the thinned cloud around the camera
+        near = np.asarray(self.tree.query_ball_point(T_map_optical[:3, 3], p.max_depth * 1.01))
+        q = self.occluders[near.astype(np.int64)] @ R.T + t
+        u, v, ok = self.lens.project(q)
+        ok &= q[:, 2] >= p.min_depth
+        cu, cv = self._cells(u[ok], v[ok])
+        buf = _zbuffer(cu, cv, q[ok, 2].astype(np.float32), self.h, self.w)
+        cos_cell = _incidence(buf, self.cell_rays)
+        # the points of the window
+        lo, hi = np.searchsorted(self.sorted_time, [stamp - p.window, stamp + p.window])
+        idx = self.order[lo:hi]
+        if len(idx) == 0:
+            return 0
+        c = self.xyz[idx] @ R.T + t
+        u, v, ok = self.lens.project(c)
+        z = c[:, 2]
+        ok &= (z >= p.min_depth) & (z <= p.max_depth)
+        idx, u, v, z = idx[ok], u[ok], v[ok], z[ok]
+        cu, cv = self._cells(u, v)
+        hidden = z > buf[cv, cu] + p.occlusion_margin + p.occlusion_fraction * z
+        cos = cos_cell[cv, cu]
+        self.images += 1
+        self.offered += len(idx)
+        self.occluded += int(hidden.sum())
+        keep = ~hidden & (cos >= p.min_incidence_cos)
+        idx, u, v, z, cos = idx[keep], u[keep], v[keep], z[keep], cos[keep]
+        if len(idx) == 0:
+            return 0
+        point_dt = np.abs(self.time[idx] - stamp)
+        w = cos / np.maximum(z, 0.5) ** 2 * (1.0 - 0.5 * np.minimum(point_dt / p.window, 1.0))
+        px_u = np.clip(np.rint(u).astype(np.int64), 0, self.lens.width - 1)
+        px_v = np.clip(np.rint(v).astype(np.int64), 0, self.lens.height - 1)
+        rgb = image.rgb[px_v, px_u]
+        slot = np.argmin(self.weights[idx], axis=1)
+        better = w > self.weights[idx, slot]
+        idx, slot = idx[better], slot[better]
+        self.weights[idx, slot] = w[better]
+        self.colours[idx, slot] = rgb[better]
+        return int(better.sum())
+
+    def result(self) -> ColourResult:
+        """Each point's blend of its kept views."""
+        W = self.weights.astype(np.float64)
+        total = W.sum(axis=1)
+        blended = np.einsum("nk,nkc->nc", W, self.colours.astype(np.float64))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rgb = np.where(total[:, None] > 0, blended / total[:, None], 0.0)
+        return ColourResult(
+            rgb=np.clip(np.rint(rgb), 0, 255).astype(np.uint8),
+            views=(W > 0).sum(axis=1).astype(np.uint8),
+            images=self.images,
+            offered=self.offered,
+            occluded=self.occluded,
+        )
+
+
+def colourize(
+    xyz: F64,
+    time: F64,
+    images: list[ColourImage],
+    camera: CameraInfo,
+    T_base_optical: F64,
+    trajectory: Trajectory,
+    params: ColourParams | None = None,
+) -> ColourResult:
+    """Colour ``xyz`` from ``images`` in one call (`Colourizer` streams them)."""
+    colourizer = Colourizer(xyz, time, camera, T_base_optical, trajectory, params)
+    for image in images:
+        colourizer.add(image)
+    return colourizer.result()
