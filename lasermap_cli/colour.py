@@ -175,11 +175,11 @@ def _incidence(buf: NDArray[np.float32], rays: F64) -> NDArray[np.float32]:
     """cos(incidence) per z-buffer cell from its neighbours' back-projected points (0.5 where
     the neighbourhood is incomplete: an unknown surface is neither head-on nor grazing)."""
     h, w = buf.shape
-    P = buf[:, :, None].astype(np.float64) * rays.reshape(h, w, 3)
     out = np.full((h, w), 0.5, dtype=np.float32)
     if h < 3 or w < 3:
         return out
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore"):  # empty cells: inf · 0 and inf − inf, NaN, left at 0.5
+        P = buf[:, :, None].astype(np.float64) * rays.reshape(h, w, 3)
         du = P[1:-1, 2:] - P[1:-1, :-2]
         dv = P[2:, 1:-1] - P[:-2, 1:-1]
         n = np.cross(du, dv)

@@ -25,6 +25,7 @@ DOMAIN = [
     "unwind.py",
     "cloud.py",
     "depth2scan.py",
+    "colour.py",
 ]
 
 
