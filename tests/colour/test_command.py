@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 
 from lasermap_cli.cli import main
 from lasermap_cli.io.clouds import read_cloud_fields
-from lasermap_cli.simulate import SimulatedSurvey
+from lasermap_cli.simulate import SimulatedSurvey, write_survey
 from lasermap_cli.simulate.camera import MATERIAL_RGB
 from tests.colour.conftest import TruthCloud
 
@@ -83,3 +84,25 @@ def test_simulated_colour_log_carries_the_camera(
         first = next(colour_images(opened, TOPIC))
         np.testing.assert_array_equal(first.rgb, colour_survey.rgb_frames[0].rgb)
         assert opened.extrinsic("base_link", info.frame_id) is not None
+
+
+def test_colorize_reads_jpeg_from_a_ros2_log_given_by_log(
+    colour_survey: SimulatedSurvey, run_dir: Path, truth_cloud: TruthCloud, tmp_path: Path
+) -> None:
+    config = colour_survey.config
+    assert config.rgb_camera is not None
+    jpeg = replace(
+        colour_survey,
+        config=config.model_copy(
+            update={"rgb_camera": config.rgb_camera.model_copy(update={"encoding": "jpeg"})}
+        ),
+    )
+    log = write_survey(jpeg, tmp_path / "log", "mcap")
+    out = tmp_path / "rgb.laz"
+    assert _run("colorize", run_dir, "--camera-topic", TOPIC, "--log", log, "-o", out) == 0
+    _, extras = read_cloud_fields(out)
+    seen = (extras["colour_views"] > 0) & (truth_cloud.material >= 0)
+    rgb = np.column_stack([extras[c] for c in ("red", "green", "blue")]) / 257.0
+    error = np.linalg.norm(rgb[seen] - MATERIAL_RGB[truth_cloud.material[seen]], axis=1)
+    assert seen.sum() > 1000
+    assert np.mean(error <= 40.0) >= 0.95
