@@ -106,3 +106,14 @@ def test_colorize_reads_jpeg_from_a_ros2_log_given_by_log(
     error = np.linalg.norm(rgb[seen] - MATERIAL_RGB[truth_cloud.material[seen]], axis=1)
     assert seen.sum() > 1000
     assert np.mean(error <= 40.0) >= 0.95
+
+
+def test_simulate_rgb_camera_options_are_checked(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ("simulate", "-o", tmp_path / "s", "--preset", "tiny", "--rgb-camera")
+    assert _run(*args, "--rgb-size", "wide") == 3
+    assert "--rgb-size takes WxH" in capsys.readouterr().err
+    assert _run(*args, "--rgb-encoding", "yuv422") == 3
+    assert "rgb_camera.encoding" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()
