@@ -22,12 +22,12 @@ streamed (`Colourizer.add`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from lasermap_cli.errors import LogError
 from lasermap_cli.geometry.se3 import invert
@@ -39,6 +39,8 @@ __all__ = ["ColourParams", "ColourResult", "Colourizer", "LensModel", "colourize
 F64 = NDArray[np.float64]
 _RADIAL = ("plumb_bob", "rational_polynomial")
 _FISHEYE = ("equidistant",)
+_BLOCK = 2.0  # m: cube size of the occluders' spatial index
+_REUSE = 1.0  # m: the camera moves this far before its occluders are gathered again
 
 
 @dataclass(frozen=True)
@@ -96,6 +98,24 @@ class LensModel:
         corners_v = np.array([0.0, 0.0, info.height - 1.0, info.height - 1.0])
         x, y = self._normalised(corners_u, corners_v)
         self.r2_limit = float(np.max(x * x + y * y)) * 1.5
+        self.code = {"none": 0, "equidistant": 2}.get(self.model, 1)
+        K = self.K
+        head = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1], self.r2_limit, self.width]
+        self.packed = np.array([*head, self.height, *self.D], dtype=np.float64)
+
+    def transform_project(
+        self, T_optical_map: F64, points: F64, z_min: float, z_max: float
+    ) -> tuple[F64, F64, F64, NDArray[np.bool_]]:
+        """(u, v, z) of map points seen from ``T_optical_map`` and whether each lands on the
+        image within ``z_min…z_max`` (compiled; `project` is its NumPy reference)."""
+        return _transform_project(
+            np.ascontiguousarray(points, dtype=np.float64),
+            np.ascontiguousarray(T_optical_map, dtype=np.float64),
+            self.packed,
+            self.code,
+            z_min,
+            z_max,
+        )
 
     def _normalised(self, u: F64, v: F64) -> tuple[F64, F64]:
         """Undistorted normalised coordinates of pixels (for the validity limit only)."""
@@ -149,6 +169,58 @@ class LensModel:
 
 
 @njit(cache=True, nogil=True)
+def _transform_project(
+    points: F64,
+    T: F64,
+    lens: F64,
+    model: int,
+    z_min: float,
+    z_max: float,
+) -> tuple[F64, F64, F64, NDArray[np.bool_]]:
+    """`LensModel.project` of ``T · p`` in one pass (the hot loop of `Colourizer.add`);
+    ``lens`` = fx, fy, cx, cy, skew, r²-limit, width, height, D[8]; ``model`` 0 none, 1
+    radial, 2 equidistant; also ``z_min ≤ z ≤ z_max``."""
+    n = points.shape[0]
+    u = np.empty(n)
+    v = np.empty(n)
+    z = np.empty(n)
+    ok = np.zeros(n, dtype=np.bool_)
+    fx, fy, cx, cy, skew, r2_limit, width, height = lens[:8]
+    k1, k2, p1, p2, k3, k4, k5, k6 = lens[8:16]
+    for i in range(n):
+        x0, y0, z0 = points[i, 0], points[i, 1], points[i, 2]
+        pz = T[2, 0] * x0 + T[2, 1] * y0 + T[2, 2] * z0 + T[2, 3]
+        z[i] = pz
+        if not (pz >= z_min and pz <= z_max and pz > 1e-6):
+            continue
+        x = (T[0, 0] * x0 + T[0, 1] * y0 + T[0, 2] * z0 + T[0, 3]) / pz
+        y = (T[1, 0] * x0 + T[1, 1] * y0 + T[1, 2] * z0 + T[1, 3]) / pz
+        r2 = x * x + y * y
+        if r2 > r2_limit:
+            continue
+        if model == 1:
+            g = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+            xd = x * g + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+            yd = y * g + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+        elif model == 2:
+            r = np.sqrt(r2)
+            scale = 1.0
+            if r > 1e-12:
+                th = np.arctan(r)
+                t2 = th * th
+                scale = th * (1 + t2 * (k1 + t2 * (k2 + t2 * (p1 + t2 * p2)))) / r
+            xd, yd = x * scale, y * scale
+        else:
+            xd, yd = x, y
+        uu = fx * xd + skew * yd + cx
+        vv = fy * yd + cy
+        u[i] = uu
+        v[i] = vv
+        ok[i] = uu > -0.5 and uu < width - 0.5 and vv > -0.5 and vv < height - 0.5
+    return u, v, z, ok
+
+
+@njit(cache=True, nogil=True)
 def _zbuffer(
     cu: NDArray[np.int64], cv: NDArray[np.int64], z: NDArray[np.float32], h: int, w: int
 ) -> NDArray[np.float32]:
@@ -193,12 +265,46 @@ def _incidence(buf: NDArray[np.float32], rays: F64) -> NDArray[np.float32]:
     return out
 
 
+class _Blocks:
+    """Points bucketed in cubes of ``size`` m (sorted by cube), so that the points near a
+    camera are a few contiguous slices: a ball query per image without a tree's Python lists."""
+
+    def __init__(self, xyz: F64, size: float) -> None:
+        self.size = size
+        keys = _cube_keys(xyz, size)
+        order = np.argsort(keys, kind="stable")
+        keys = keys[order]
+        self.xyz = xyz[order]
+        new = np.ones(len(keys), dtype=bool)
+        new[1:] = keys[1:] != keys[:-1]
+        self.starts = np.flatnonzero(new)
+        self.ends = np.append(self.starts[1:], len(keys))
+        self.centres = (np.floor(self.xyz[self.starts] / size) + 0.5) * size
+
+    def near(self, centre: F64, radius: float) -> F64:
+        """The points of the cubes that reach within ``radius`` of ``centre``."""
+        reach = radius + self.size * math.sqrt(3.0) / 2.0
+        hit = np.flatnonzero(np.sum((self.centres - centre) ** 2, axis=1) <= reach * reach)
+        if len(hit) == 0:
+            return self.xyz[:0]
+        lengths = self.ends[hit] - self.starts[hit]
+        offsets = np.repeat(self.starts[hit] - np.cumsum(lengths) + lengths, lengths)
+        return self.xyz[offsets + np.arange(int(lengths.sum()))]
+
+
+def _cube_keys(xyz: F64, size: float) -> NDArray[np.int64]:
+    """One int64 per point naming its ``size`` cube (1-D keys sort 10× faster than rows)."""
+    cells = np.floor(xyz / size).astype(np.int64)
+    cells -= cells.min(axis=0)
+    extent = cells.max(axis=0) + 1
+    return (cells[:, 0] * extent[1] + cells[:, 1]) * extent[2] + cells[:, 2]
+
+
 def _thin(xyz: F64, voxel: float) -> F64:
     """One point per ``voxel`` cube (the first), the occluders of the z-buffers."""
     if voxel <= 0 or len(xyz) == 0:
         return xyz
-    keys = np.floor(xyz / voxel).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
+    _, first = np.unique(_cube_keys(xyz, voxel), return_index=True)
     return xyz[np.sort(first)]
 
 
@@ -231,7 +337,9 @@ class Colourizer:
         self.trajectory = trajectory
         occluders = _thin(self.xyz, p.occluder_voxel)
         self.occluders = occluders
-        self.tree = cKDTree(occluders) if len(occluders) else None
+        self.blocks = _Blocks(occluders, _BLOCK) if len(occluders) else None
+        self._near_centre: F64 | None = None
+        self._near = occluders[:0]
         self.h = -(-self.lens.height // p.zbuffer_px)
         self.w = -(-self.lens.width // p.zbuffer_px)
         self.cell_rays = self._cell_rays()
@@ -246,6 +354,28 @@ class Colourizer:
         v, u = np.mgrid[0 : self.h, 0 : self.w].astype(np.float64)
         x, y = self.lens._normalised((u.ravel() + 0.5) * s - 0.5, (v.ravel() + 0.5) * s - 0.5)
         return np.column_stack([x, y, np.ones_like(x)])
+
+    def _occluders_near(self, centre: F64) -> F64:
+        """The occluders within ``max_depth`` of ``centre``, gathered with a margin and kept
+        while the camera stays inside it (consecutive images share them)."""
+        assert self.blocks is not None
+        if self._near_centre is None or np.linalg.norm(centre - self._near_centre) > _REUSE:
+            self._near = self.blocks.near(centre, self.params.max_depth + _REUSE)
+            self._near_centre = centre.copy()
+        return self._near
+
+    def _pose(self, stamp: float) -> F64:
+        """``T_map_base(stamp)`` from the two poses around it (a whole-trajectory Slerp per
+        image cost 7 ms)."""
+        times = self.trajectory.times
+        i = int(np.clip(np.searchsorted(times, stamp), 1, max(len(times) - 1, 1)))
+        lo = max(i - 1, 0)
+        local = Trajectory(
+            times[lo : i + 1],
+            self.trajectory.rotations[lo : i + 1],
+            self.trajectory.translations[lo : i + 1],
+        )
+        return local.interpolate_matrices(np.array([stamp]))[0]
 
     def _cells(self, u: F64, v: F64) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         s = self.params.zbuffer_px
@@ -262,29 +392,24 @@ class Colourizer:
                 f"image at {image.stamp:.3f} s is {image.shape[1]}×{image.shape[0]}, its "
                 f"CameraInfo {self.lens.width}×{self.lens.height}"
             )
-        if not (self.trajectory.start <= stamp <= self.trajectory.end) or self.tree is None:
+        if not (self.trajectory.start <= stamp <= self.trajectory.end) or self.blocks is None:
             return 0
-        T_map_optical = self.trajectory.interpolate_matrices(np.array([stamp]))[0]
-        T_map_optical = T_map_optical @ self.T_base_optical
+        T_map_optical = self._pose(stamp) @ self.T_base_optical
         T_optical_map = invert(T_map_optical)
-        R, t = T_optical_map[:3, :3], T_optical_map[:3, 3]
         # z-buffer of the thinned cloud around the camera
-        near = np.asarray(self.tree.query_ball_point(T_map_optical[:3, 3], p.max_depth * 1.01))
-        q = self.occluders[near.astype(np.int64)] @ R.T + t
-        u, v, ok = self.lens.project(q)
-        ok &= q[:, 2] >= p.min_depth
+        near = self._occluders_near(T_map_optical[:3, 3])
+        u, v, z, ok = self.lens.transform_project(T_optical_map, near, p.min_depth, np.inf)
         cu, cv = self._cells(u[ok], v[ok])
-        buf = _zbuffer(cu, cv, q[ok, 2].astype(np.float32), self.h, self.w)
+        buf = _zbuffer(cu, cv, z[ok].astype(np.float32), self.h, self.w)
         cos_cell = _incidence(buf, self.cell_rays)
         # the points of the window
         lo, hi = np.searchsorted(self.sorted_time, [stamp - p.window, stamp + p.window])
         idx = self.order[lo:hi]
         if len(idx) == 0:
             return 0
-        c = self.xyz[idx] @ R.T + t
-        u, v, ok = self.lens.project(c)
-        z = c[:, 2]
-        ok &= (z >= p.min_depth) & (z <= p.max_depth)
+        u, v, z, ok = self.lens.transform_project(
+            T_optical_map, self.xyz[idx], p.min_depth, p.max_depth
+        )
         idx, u, v, z = idx[ok], u[ok], v[ok], z[ok]
         cu, cv = self._cells(u, v)
         hidden = z > buf[cv, cu] + p.occlusion_margin + p.occlusion_fraction * z

@@ -167,3 +167,31 @@ def test_unknown_lens_model_is_refused() -> None:
     info = CameraInfo(0.0, "cam", 80, 60, K, (0.1,), "kannala_brandt_8")
     with pytest.raises(LogError, match="distortion model 'kannala_brandt_8' is not supported"):
         LensModel(info)
+
+
+@pytest.mark.parametrize(
+    ("model", "D"),
+    [
+        ("plumb_bob", (-0.2, 0.05, 0.001, -0.002, 0.01)),
+        ("rational_polynomial", (-0.2, 0.05, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0)),
+        ("equidistant", (0.02, -0.01, 0.003, 0.0)),
+        ("plumb_bob", ()),
+    ],
+)
+def test_compiled_projection_matches_the_numpy_reference(model: str, D: tuple[float, ...]) -> None:
+    K = np.array([[90.0, 0.5, 64.0], [0.0, 95.0, 47.0], [0.0, 0.0, 1.0]])
+    lens = LensModel(CameraInfo(0.0, "cam", 128, 96, K, D, model))
+    rng = np.random.default_rng(4)
+    points = rng.uniform(-6.0, 6.0, (5000, 3))
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_rotvec([0.3, -0.2, 0.1]).as_matrix()
+    T[:3, 3] = (0.5, -0.2, 1.0)
+    u, v, z, ok = lens.transform_project(T, points, 0.3, 8.0)
+    q = points @ T[:3, :3].T + T[:3, 3]
+    u_ref, v_ref, ok_ref = lens.project(q)
+    ok_ref &= (q[:, 2] >= 0.3) & (q[:, 2] <= 8.0)
+    assert ok.sum() > 100
+    np.testing.assert_array_equal(ok, ok_ref)
+    np.testing.assert_allclose(u[ok], u_ref[ok], atol=1e-9)
+    np.testing.assert_allclose(v[ok], v_ref[ok], atol=1e-9)
+    np.testing.assert_allclose(z, q[:, 2], atol=1e-12)
