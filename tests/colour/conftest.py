@@ -16,7 +16,7 @@ from lasermap_cli.io.clouds import write_cloud
 from lasermap_cli.io.trajectories import write_tum
 from lasermap_cli.simulate import SimulatedSurvey, preset_config, simulate_survey, write_survey
 
-#: a 192×108 colour camera (1920×1080 scaled by 10) at 5 Hz: a few seconds to simulate
+#: a 160×90 colour camera (1920×1080 scaled by 12) at 5 Hz: a few seconds to simulate
 CAMERA = {"width": 160, "height": 90, "rate": 5.0}
 
 
