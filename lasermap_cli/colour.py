@@ -18,9 +18,11 @@ pose at each image's stamp is the trajectory's base pose times the camera extrin
 Each point keeps its ``views`` heaviest offers and blends them by weight; a point no image
 offered anything keeps no colour (``views == 0``). Memory is O(points · views), images are
 streamed (`Colourizer.add`). The transform and projection of both passes are one compiled
-loop (`_transform_project`, checked against `LensModel.project`), and the occluders near the
+loop (`_transform_project`, checked against `LensModel.project`), the test and the offers
+another (`_offer`, on the points kept in time order so that a window is one slice), and the
+occluders near the
 camera come from a 2 m cube index, gathered again only when the camera has moved 1 m: at the
-paper's scanner density that took an image from 144 to 25 ms of CPU (loaded 2-core machine).
+paper's scanner density that took an image from 144 to 8 ms of CPU (loaded 2-core machine).
 """
 
 from __future__ import annotations
@@ -224,6 +226,61 @@ def _transform_project(
 
 
 @njit(cache=True, nogil=True)
+def _offer(
+    u: F64,
+    v: F64,
+    z: F64,
+    ok: NDArray[np.bool_],
+    dt: F64,
+    buf: NDArray[np.float32],
+    cos_cell: NDArray[np.float32],
+    rgb: NDArray[np.uint8],
+    weights: NDArray[np.float32],
+    colours: NDArray[np.uint8],
+    scalars: F64,
+) -> tuple[int, int, int]:
+    """Steps 2–3 of the module docstring for the window's points (row i of ``weights`` and
+    ``colours`` is point i of the window); ``scalars`` = cell px, window, margin, fraction,
+    min cos. Returns (offered, occluded, taken)."""
+    cell, window, margin, fraction, min_cos = (
+        scalars[0],
+        scalars[1],
+        scalars[2],
+        scalars[3],
+        scalars[4],
+    )
+    h, w = buf.shape
+    height, width = rgb.shape[0], rgb.shape[1]
+    k = weights.shape[1]
+    offered = occluded = taken = 0
+    for i in range(u.size):
+        if not ok[i]:
+            continue
+        pu = min(max(int(np.rint(u[i])), 0), width - 1)
+        pv = min(max(int(np.rint(v[i])), 0), height - 1)
+        cu = min(pu // int(cell), w - 1)
+        cv = min(pv // int(cell), h - 1)
+        offered += 1
+        if z[i] > buf[cv, cu] + margin + fraction * z[i]:
+            occluded += 1
+            continue
+        cos = cos_cell[cv, cu]
+        if cos < min_cos:
+            continue
+        weight = cos / max(z[i], 0.5) ** 2 * (1.0 - 0.5 * min(dt[i] / window, 1.0))
+        slot = 0
+        for j in range(1, k):
+            if weights[i, j] < weights[i, slot]:
+                slot = j
+        if weight > weights[i, slot]:
+            weights[i, slot] = weight
+            for c in range(3):
+                colours[i, slot, c] = rgb[pv, pu, c]
+            taken += 1
+    return offered, occluded, taken
+
+
+@njit(cache=True, nogil=True)
 def _zbuffer(
     cu: NDArray[np.int64], cv: NDArray[np.int64], z: NDArray[np.float32], h: int, w: int
 ) -> NDArray[np.float32]:
@@ -335,6 +392,7 @@ class Colourizer:
             raise ValueError("one time per point is needed")
         self.order = np.argsort(self.time, kind="stable")
         self.sorted_time = self.time[self.order]
+        self.sorted_xyz = np.ascontiguousarray(self.xyz[self.order])  # windows: contiguous
         self.lens = LensModel(camera)
         self.T_base_optical = np.asarray(T_base_optical, dtype=np.float64)
         self.trajectory = trajectory
@@ -387,7 +445,7 @@ class Colourizer:
         return cu, cv
 
     def add(self, image: ColourImage) -> int:
-        """Offer ``image``'s colours to the points near its time; the points it offered to."""
+        """Offer ``image``'s colours to the points near its time; how many kept the offer."""
         p = self.params
         stamp = image.stamp + p.time_offset
         if image.shape != (self.lens.height, self.lens.width):
@@ -407,40 +465,40 @@ class Colourizer:
         cos_cell = _incidence(buf, self.cell_rays)
         # the points of the window
         lo, hi = np.searchsorted(self.sorted_time, [stamp - p.window, stamp + p.window])
-        idx = self.order[lo:hi]
-        if len(idx) == 0:
+        if hi <= lo:
             return 0
         u, v, z, ok = self.lens.transform_project(
-            T_optical_map, self.xyz[idx], p.min_depth, p.max_depth
+            T_optical_map, self.sorted_xyz[lo:hi], p.min_depth, p.max_depth
         )
-        idx, u, v, z = idx[ok], u[ok], v[ok], z[ok]
-        cu, cv = self._cells(u, v)
-        hidden = z > buf[cv, cu] + p.occlusion_margin + p.occlusion_fraction * z
-        cos = cos_cell[cv, cu]
+        scalars = np.array(
+            [p.zbuffer_px, p.window, p.occlusion_margin, p.occlusion_fraction, p.min_incidence_cos]
+        )
+        offered, occluded, taken = _offer(
+            u,
+            v,
+            z,
+            ok,
+            np.abs(self.sorted_time[lo:hi] - stamp),
+            buf,
+            cos_cell,
+            np.ascontiguousarray(image.rgb),
+            self.weights[lo:hi],
+            self.colours[lo:hi],
+            scalars,
+        )
         self.images += 1
-        self.offered += len(idx)
-        self.occluded += int(hidden.sum())
-        keep = ~hidden & (cos >= p.min_incidence_cos)
-        idx, u, v, z, cos = idx[keep], u[keep], v[keep], z[keep], cos[keep]
-        if len(idx) == 0:
-            return 0
-        point_dt = np.abs(self.time[idx] - stamp)
-        w = cos / np.maximum(z, 0.5) ** 2 * (1.0 - 0.5 * np.minimum(point_dt / p.window, 1.0))
-        px_u = np.clip(np.rint(u).astype(np.int64), 0, self.lens.width - 1)
-        px_v = np.clip(np.rint(v).astype(np.int64), 0, self.lens.height - 1)
-        rgb = image.rgb[px_v, px_u]
-        slot = np.argmin(self.weights[idx], axis=1)
-        better = w > self.weights[idx, slot]
-        idx, slot = idx[better], slot[better]
-        self.weights[idx, slot] = w[better]
-        self.colours[idx, slot] = rgb[better]
-        return int(better.sum())
+        self.offered += offered
+        self.occluded += occluded
+        return int(taken)
 
     def result(self) -> ColourResult:
         """Each point's blend of its kept views."""
-        W = self.weights.astype(np.float64)
+        W = np.empty_like(self.weights, dtype=np.float64)
+        W[self.order] = self.weights  # kept in time order: back to the cloud's
+        colours = np.empty_like(self.colours)
+        colours[self.order] = self.colours
         total = W.sum(axis=1)
-        blended = np.einsum("nk,nkc->nc", W, self.colours.astype(np.float64))
+        blended = np.einsum("nk,nkc->nc", W, colours.astype(np.float64))
         with np.errstate(invalid="ignore", divide="ignore"):
             rgb = np.where(total[:, None] > 0, blended / total[:, None], 0.0)
         return ColourResult(
