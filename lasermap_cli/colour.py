@@ -20,9 +20,9 @@ offered anything keeps no colour (``views == 0``). Memory is O(points · views),
 streamed (`Colourizer.add`). The transform and projection of both passes are one compiled
 loop (`_transform_project`, checked against `LensModel.project`), the test and the offers
 another (`_offer`, on the points kept in time order so that a window is one slice), and the
-occluders near the
-camera come from a 2 m cube index, gathered again only when the camera has moved 1 m: at the
-paper's scanner density that took an image from 144 to 8 ms of CPU (loaded 2-core machine).
+occluders near the camera come from a 2 m cube index, gathered again only when the camera has
+moved 1 m: at the paper's scanner density that took an image from 144 to 8 ms of CPU
+(`tests/benchmarks/bench_colour.py`, a loaded 2-core machine).
 """
 
 from __future__ import annotations
