@@ -22,6 +22,7 @@ DOMAIN = [
     "semirigid",
     "slam2d",
     "surfels",
+    "localize",
     "unwind.py",
     "cloud.py",
     "depth2scan.py",
