@@ -155,7 +155,7 @@ def export(
         assert poses is not None
         if len(cloud) == 0:
             raise ExportError("the crop box holds no points: nothing to export")
-        origins = _sensor_origins(cloud.time, poses[0], poses[1])
+        origins = sensor_origins(cloud.time, poses[0], poses[1])
         with make_bar("dynamic removal", len(cloud), "rays") as advance:
             result = filters.dynamic_points(
                 cloud.xyz,
@@ -234,25 +234,6 @@ def _check_writable(path: Path) -> None:
         raise ExportError(f"cannot write {path}: it is a folder")
 
 
-def _sensor_origins(times: F64, trajectory: Trajectory, T_base_sensor: F64) -> F64:
-    """(N, 3) sensor position at every point's time, from poses at 5 ms steps (≤ 1 cm at a walk)."""
-    if len(times) == 0:
-        return np.zeros((0, 3))
-    outside = (times < trajectory.start - 0.05) | (times > trajectory.end + 0.05)
-    if outside.mean() > 0.01:
-        raise InputError(
-            f"{int(outside.sum())} point times lie outside the trajectory "
-            f"[{trajectory.start:.3f}, {trajectory.end:.3f}] s: pass the survey's trajectory "
-            "(--trajectory) or a cloud with log times"
-        )
-    t0 = float(times.min())
-    key = np.floor((times - t0) / 0.005).astype(np.int64)
-    uniq, inverse = np.unique(key, return_inverse=True)
-    T = trajectory.interpolate_matrices(t0 + (uniq + 0.5) * 0.005, extrapolate=True)
-    origins = (T @ T_base_sensor)[:, :3, 3]
-    return np.asarray(origins[inverse.reshape(-1)], np.float64)
-
-
 def _load_poses(
     source: Path, trajectory_path: Path | None, rig_path: Path | None, warnings: list[str]
 ) -> Poses:
@@ -299,7 +280,7 @@ def _write_occupancy(
         if config.occupancy_rays:
             step = max(1, len(cloud) // MAX_FREE_SPACE_RAYS)
             try:
-                origins_sub = _sensor_origins(cloud.time[::step], poses[0], poses[1])
+                origins_sub = sensor_origins(cloud.time[::step], poses[0], poses[1])
             except InputError as err:  # times that do not fit the trajectory: floor only
                 warnings.append(f"navigation map without rays ({err})")
             else:
