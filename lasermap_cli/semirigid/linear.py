@@ -12,9 +12,9 @@ plus the links between slices far apart in time.
 Priors over runs of consecutive nodes (`NormalEquations.add_stencil_terms`: the gait prior's
 finite differences over four slices) add blocks up to three nodes apart (``bands``).
 
-Solver: conjugate gradients preconditioned by the *banded Cholesky* factor
-(`scipy.linalg.cholesky_banded`, bandwidth 11, or 23 with four-node stencils) of the
-block-banded part. scipy has no sparse Cholesky (scikit-sparse/CHOLMOD ships only a source
+Solver: conjugate gradients preconditioned by the *banded Cholesky* factor (bandwidth 11, or
+23 with four-node stencils) of the block-banded part, both compiled (`banded`: LAPACK's banded
+factor through OpenBLAS was ≈20× slower for its threads' waiting). scipy has no sparse Cholesky (scikit-sparse/CHOLMOD ships only a source
 package needing SuiteSparse headers), and
 SuperLU in symmetric mode (kept as ``method="lu"``) suffers fill-in from the many links: ≈10 s per
 solve at 15k unknowns, far too slow for the 116k of the paper-sized survey, while the
@@ -31,8 +31,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.linalg import cho_solve_banded, cholesky_banded
-from scipy.sparse.linalg import LinearOperator, cg, splu
+from scipy.sparse.linalg import splu
+
+from lasermap_cli.semirigid.banded import banded_cholesky, pcg
 
 __all__ = ["Blend", "LinkTerms", "NormalEquations", "point_jacobians"]
 
@@ -288,18 +289,11 @@ class NormalEquations:
                 options={"SymmetricMode": True},
             )
             return np.asarray(lu.solve(b), dtype=np.float64).reshape(self.n, 6)
-        factor = cholesky_banded(self._band())
-        pre = LinearOperator(
-            H.shape, matvec=lambda v: cho_solve_banded((factor, False), v), dtype=np.float64
-        )
-        steps = 0
-
-        def count(_: F64) -> None:
-            nonlocal steps
-            steps += 1
-
-        x, info = cg(H, b, M=pre, rtol=rtol, maxiter=maxiter, callback=count)
+        # the banded factor, H · p and the dot products compiled (`banded`: OpenBLAS's threads
+        # made LAPACK's banded Cholesky ≈20× slower on this 2-core machine)
+        factor = banded_cholesky(self._band())
+        x, steps, converged = pcg(H, b, factor, rtol=rtol, maxiter=maxiter)
         logger.debug("semi-rigid solve: %d unknowns, %d CG iterations", len(b), steps)
-        if info != 0:
+        if not converged:
             logger.warning("semi-rigid solve: CG stopped after %d iterations unconverged", maxiter)
         return np.asarray(x, dtype=np.float64).reshape(self.n, 6)
