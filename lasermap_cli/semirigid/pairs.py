@@ -1,16 +1,16 @@
 """Closest-point pairs between points recorded far apart in time, and local surface normals.
 
 Pairs are only formed between points at least ``min_separation`` seconds apart (Elseberg et
-al. 2013: points of the same sweep carry no information about the trajectory error). One k-d
-tree holds all points; each point's ``k`` nearest neighbours are searched and the nearest one far
-enough in time is its partner. Where all ``k`` lie within the match distance but none is far
-enough (a point's own densely sampled sweep crowds the list), the search is repeated for those
-points with four times as many neighbours — so the result is the exact nearest far partner.
+al. 2013: points of the same sweep carry no information about the trajectory error). The search
+is exact: every point within the match distance is looked at (a hash grid of cells as wide as
+that distance), and the nearest one far enough in time is the partner.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
+from numba import njit, prange
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
@@ -36,48 +36,95 @@ def time_blocks(times: F64, length: float) -> I64:
     return np.floor((times - times.min()) / max(length, 1e-9)).astype(np.int64)
 
 
+def _cell_keys(points: F64, cell: float) -> tuple[I64, I64]:
+    """Per point the key of its cube of side ``cell`` (x-major, z fastest), and the grid's
+    (ny, nz) spans, one cell of margin on each side so that neighbour keys never wrap."""
+    lo = points.min(axis=0)
+    span = np.floor((points.max(axis=0) - lo) / cell).astype(np.int64) + 3
+    return _keys(points, lo, span, cell), span[1:]
+
+
+@njit(cache=True)
+def _keys(points: F64, lo: F64, span: I64, cell: float) -> I64:
+    keys = np.empty(len(points), np.int64)
+    for i in range(len(points)):
+        cx = np.int64((points[i, 0] - lo[0]) / cell) + 1
+        cy = np.int64((points[i, 1] - lo[1]) / cell) + 1
+        cz = np.int64((points[i, 2] - lo[2]) / cell) + 1
+        keys[i] = (cx * span[1] + cy) * span[2] + cz
+    return keys
+
+
+@njit(cache=True, parallel=True)
+def _nearest_far(
+    points: F64, times: F64, sorted_keys: I64, order: I64, span: I64, r2: float, sep: float
+) -> tuple[I64, F64]:
+    """For each point (in cell order) the nearest point within ``√r2`` at least ``sep`` apart
+    in time, scanning the 27 cells around it: nine z-columns of three consecutive keys each."""
+    n = len(points)
+    partner = np.full(n, -1, np.int64)
+    best = np.full(n, np.inf)
+    ny, nz = span[0], span[1]
+    for s in prange(n):
+        i = order[s]
+        key = sorted_keys[s]
+        px, py, pz, pt = points[i, 0], points[i, 1], points[i, 2], times[i]
+        b, j_best = r2, -1
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                first = key + (dx * ny + dy) * nz - 1
+                q = np.searchsorted(sorted_keys, first)
+                while q < n and sorted_keys[q] <= first + 2:
+                    j = order[q]
+                    q += 1
+                    if abs(times[j] - pt) < sep:
+                        continue
+                    ex, ey, ez = points[j, 0] - px, points[j, 1] - py, points[j, 2] - pz
+                    d2 = ex * ex + ey * ey + ez * ez
+                    if d2 < b or (d2 == b and j_best >= 0 and j < j_best):
+                        b, j_best = d2, j
+        if j_best >= 0:
+            partner[i] = j_best
+            best[i] = np.sqrt(b)
+    return partner, best
+
+
 def closest_pairs(
     points: F64,
     times: F64,
     *,
     max_distance: float,
     min_separation: float,
-    neighbours: int = 8,
-    max_neighbours: int = 1024,
     workers: int = -1,
 ) -> tuple[I64, I64, F64]:
     """For each point its closest partner within ``max_distance`` recorded at least
     ``min_separation`` s apart: ``(index_a, index_b, distance)`` (points without one left out).
 
-    ``neighbours``: the first search's list length, grown ×4 for crowded points up to
-    ``max_neighbours`` (beyond it a crowded point is left without a partner)."""
+    A hash grid of cells ``max_distance`` wide, every point's 27 cells scanned in compiled
+    code, points in parallel (``workers`` threads, −1: all cores). It replaced k-d tree queries
+    of growing neighbour lists (≈5× the CPU time: a point's own densely sampled sweep crowds the
+    list, so thousands of points needed lists of hundreds to reach a partner)."""
     n = len(points)
     if n < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
-    tree = _tree(points)
-    best = np.full(n, np.inf)
-    partner = np.full(n, -1, np.int64)
-    query = np.arange(n)
-    k = neighbours
-    while len(query):
-        k = min(k, n)
-        dist, idx = tree.query(
-            points[query], k=k, distance_upper_bound=max_distance, workers=workers
+    points = np.ascontiguousarray(points, np.float64)
+    keys, span = _cell_keys(points, max(float(max_distance), 1e-9))
+    order = np.argsort(keys, kind="stable")
+    previous = numba.get_num_threads()
+    if workers > 0:
+        numba.set_num_threads(min(workers, numba.config.NUMBA_NUM_THREADS))
+    try:
+        partner, best = _nearest_far(
+            points,
+            np.ascontiguousarray(times, np.float64),
+            keys[order],
+            order,
+            span,
+            float(max_distance) ** 2,
+            float(min_separation),
         )
-        dist, idx = dist.reshape(len(query), k), idx.reshape(len(query), k)
-        found = np.isfinite(dist)
-        cand = np.where(found, idx, 0)
-        far = found & (np.abs(times[cand] - times[query][:, None]) >= min_separation)
-        hit = far.any(axis=1)
-        j = np.argmax(far, axis=1)  # the nearest far neighbour (lists are sorted by distance)
-        rows = np.flatnonzero(hit)
-        best[query[rows]] = dist[rows, j[rows]]
-        partner[query[rows]] = cand[rows, j[rows]]
-        crowded = ~hit & found[:, -1]
-        if k >= min(max_neighbours, n):
-            break
-        query = query[crowded]
-        k *= 4
+    finally:
+        numba.set_num_threads(previous)
     ok = np.flatnonzero(partner >= 0)
     return ok.astype(np.int64), partner[ok], best[ok]
 

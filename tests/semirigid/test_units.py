@@ -152,7 +152,7 @@ def test_pairs_are_the_nearest_partner_far_enough_in_time() -> None:
     xyz = rng.uniform(0, 1, (1200, 3))
     xyz[:1000] *= 0.05  # a dense sweep …
     times = np.where(np.arange(1200) < 1000, 0.0, 10.0)  # … and a sparse pass 10 s later
-    ia, ib, d = closest_pairs(xyz, times, max_distance=2.0, min_separation=5.0, neighbours=4)
+    ia, ib, d = closest_pairs(xyz, times, max_distance=2.0, min_separation=5.0)
     dist = np.linalg.norm(xyz[:, None] - xyz[None], axis=2)
     dist[np.abs(times[:, None] - times[None]) < 5.0] = np.inf
     assert len(ia) == 1200
