@@ -112,7 +112,7 @@ def closest_pairs(
     order = np.argsort(keys, kind="stable")
     previous = numba.get_num_threads()
     if workers > 0:
-        numba.set_num_threads(min(workers, numba.config.NUMBA_NUM_THREADS))
+        numba.set_num_threads(min(workers, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
     try:
         partner, best = _nearest_far(
             points,
