@@ -23,21 +23,26 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
 
-def voxel_subsample(points: F64, groups: I64, voxel: float) -> I64:
+def voxel_subsample(points: F64, groups: I64, voxel: float, origin: F64 | None = None) -> I64:
     """Indices of one point per (group, voxel) cell — the one nearest the cell centre — sorted.
 
     Grouping (e.g. by section) keeps each pass's own sample of a surface, which the pairing
     between passes needs; taking the point nearest the centre (not the first scanned) keeps the
-    samples of passes in opposite sweep directions from being offset against each other."""
+    samples of passes in opposite sweep directions from being offset against each other. The
+    cells are aligned on ``origin`` (default: the points' minimum corner); a fixed origin lets
+    a survey be sampled in pieces of whole groups with the same result as at once."""
     if len(points) == 0:
         return np.zeros(0, np.int64)
-    scaled = (points - points.min(axis=0)) / voxel
+    scaled = (points - (points.min(axis=0) if origin is None else origin)) / voxel
     cells = np.floor(scaled).astype(np.int64)
+    offset = scaled - cells - 0.5
+    del scaled
+    cells -= cells.min(axis=0)
     span = cells.max(axis=0) + 1
     key = ((groups.astype(np.int64) * span[0] + cells[:, 0]) * span[1] + cells[:, 1]) * span[
         2
     ] + cells[:, 2]
-    offset = scaled - cells - 0.5
+    del cells
     d2 = np.einsum("ij,ij->i", offset, offset)  # in [0, 0.75]
     if int(key.max()) < np.iinfo(np.int64).max >> 11:
         # one sort of the cell key with the (quantised) distance to the centre below it

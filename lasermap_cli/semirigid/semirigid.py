@@ -34,6 +34,7 @@ a floor, the whole first pose.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import time
 from collections.abc import Callable
@@ -178,14 +179,54 @@ class PointSample:
     def __len__(self) -> int:
         return len(self.times)
 
-    @classmethod
-    def take(
-        cls, world: F64, times: F64, nodes: I64, sel: I64, node_times: F64, R0: F64, t0: F64
-    ) -> PointSample:
-        """The points ``sel`` of ``world`` (every point placed by the input poses ``R0``, ``t0``)."""
+
+SAMPLE_CHUNK_POINTS = 2_000_000  # points placed and voxel-sampled at a time (about 200 MB)
+
+
+def _samples(
+    points_base: F64,
+    times: F64,
+    nodes: I64,
+    node_times: F64,
+    R0: F64,
+    t0: F64,
+    params: RefineParams,
+) -> tuple[PointSample, PointSample]:
+    """The section and the semi-rigid samples (`voxel_subsample` per section, per slice) of the
+    points placed by the input poses, placed and sampled in pieces of whole sections so that
+    memory holds one piece, not a copy of the survey (slices in order; otherwise at once). The
+    voxels are aligned on the centred map's origin, whatever the piece."""
+    every = max(params.section_every, 1)
+    sections = nodes // every
+    starts = np.flatnonzero(np.diff(sections)) + 1  # the first point of each section
+    if len(starts) == 0 or np.any(np.diff(nodes) < 0):
+        cuts = [0, len(nodes)]
+    else:
+        marks = np.arange(SAMPLE_CHUNK_POINTS, len(nodes), SAMPLE_CHUNK_POINTS)
+        cut = starts[np.minimum(np.searchsorted(starts, marks), len(starts) - 1)]
+        cuts = sorted({0, len(nodes), *(int(c) for c in cut)})
+    origin = np.zeros(3)
+    plans = [
+        (sections, params.section_voxel, params.section_iterations > 0),
+        (nodes, params.semirigid_voxel, True),
+    ]
+    picked: list[list[I64]] = [[], []]
+    placed: list[list[F64]] = [[], []]
+    for lo, hi in itertools.pairwise(cuts):
+        world = interpolate_points(node_times, R0, t0, times[lo:hi], points_base[lo:hi])
+        for k, (groups, voxel, wanted) in enumerate(plans):
+            if wanted:
+                sel = voxel_subsample(world, groups[lo:hi], voxel, origin)
+                picked[k].append(sel + lo)
+                placed[k].append(world[sel])
+    out = []
+    for sel_parts, map_parts in zip(picked, placed, strict=True):
+        sel = np.concatenate([*sel_parts, np.zeros(0, np.int64)])
+        world = np.concatenate([*map_parts, np.zeros((0, 3))])
         tp = times[sel]
         rig = interpolate_points(node_times, R0, t0, tp, np.zeros((len(sel), 3)))
-        return cls(world[sel], tp, nodes[sel], rig)
+        out.append(PointSample(world, tp, nodes[sel], rig))
+    return out[0], out[1]
 
 
 class Refinement:
@@ -219,17 +260,9 @@ class Refinement:
             [p.smooth_horizontal, p.smooth_horizontal, p.smooth_vertical, tilt, tilt, yaw]
         )
         # points: subsampled per section and voxel (each pass keeps its own sample)
-        world = interpolate_points(node_times, self.R0, self.t0, times, points_base)
-        sel_sec = (
-            voxel_subsample(world, node_of_point // max(p.section_every, 1), p.section_voxel)
-            if p.section_iterations > 0
-            else np.zeros(0, np.int64)
+        self.sections, self.semirigid = _samples(
+            points_base, times, node_of_point, node_times, self.R0, self.t0, p
         )
-        sel_sr = voxel_subsample(world, node_of_point, p.semirigid_voxel)
-        args = (node_times, self.R0, self.t0)
-        self.sections = PointSample.take(world, times, node_of_point, sel_sec, *args)
-        self.semirigid = PointSample.take(world, times, node_of_point, sel_sr, *args)
-        del world
         self.reps = section_representatives(n, p.section_every)
         self.section_of_point = nearest_section(self.sections.nodes, self.reps)
         # semi-rigid points move with the corrections of the two slices around their own time

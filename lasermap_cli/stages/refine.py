@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from lasermap_cli.cloud import Cloud
 from lasermap_cli.config.base import params_from
 from lasermap_cli.config.gating import GatingConfig
 from lasermap_cli.config.refine import RefineConfig
@@ -20,7 +19,7 @@ from lasermap_cli.geometry.gating import Gating, gate_mask
 from lasermap_cli.geometry.se3 import invert
 from lasermap_cli.geometry.trajectory import Trajectory
 from lasermap_cli.io.atomic import check_output_dir, staged_outputs
-from lasermap_cli.io.clouds import write_cloud
+from lasermap_cli.io.clouds import CloudWriter
 from lasermap_cli.io.logs import open_log
 from lasermap_cli.io.records import PointSlice
 from lasermap_cli.io.sensors import SensorOptions, resolve_sensors
@@ -58,7 +57,10 @@ def run(ctx: StageContext) -> Section:
 
 class _Points:
     """The scanner's gated points in base_link with their times and slice (node) per point,
-    one node per slice that holds at least three points within the input trajectory."""
+    one node per slice that holds at least three points within the input trajectory.
+
+    Built in two passes over the slices (which points stay, then the arrays filled in place) so
+    that no list of per-slice copies is held beside the whole arrays."""
 
     def __init__(
         self,
@@ -68,31 +70,41 @@ class _Points:
         gating: Gating,
         span: tuple[float, float],
     ) -> None:
-        parts_p: list[F64] = []
-        parts_t: list[F64] = []
-        parts_n: list[I64] = []
+        kept: list[tuple[int, NDArray[np.bool_]]] = []  # (slice, its points that stay)
         node_times: list[float] = []
-        for piece in slices:
+        for index, piece in enumerate(slices):
             keep, _, _ = gate_mask(piece.xyz, gating)
-            times = piece.time[keep] + offset
-            keep_t = (times >= span[0]) & (times <= span[1])
-            if np.count_nonzero(keep_t) < 3:
+            times = piece.time + offset
+            keep &= (times >= span[0]) & (times <= span[1])
+            if np.count_nonzero(keep) < 3:
                 continue
-            xyz = piece.xyz[keep][keep_t]
-            times = times[keep_t]
+            times = times[keep]
             mid = 0.5 * (float(times.min()) + float(times.max()))
             if node_times and mid <= node_times[-1]:
                 mid = node_times[-1] + 1e-6
-            parts_p.append(xyz @ T_base_scanner[:3, :3].T + T_base_scanner[:3, 3])
-            parts_t.append(times)
-            parts_n.append(np.full(len(times), len(node_times), np.int64))
+            kept.append((index, keep))
             node_times.append(mid)
         if len(node_times) < 2:
             raise StageError("refine: fewer than two scanner slices lie within the trajectory")
-        self.points_base = np.concatenate(parts_p)
-        self.times = np.concatenate(parts_t)
-        self.node_of_point = np.concatenate(parts_n)
+        total = sum(int(np.count_nonzero(keep)) for _, keep in kept)
+        self.points_base = np.empty((total, 3))
+        self.times = np.empty(total)
+        self.node_of_point = np.empty(total, np.int64)
+        R, t = T_base_scanner[:3, :3], T_base_scanner[:3, 3]
+        at = 0
+        for node, (index, keep) in enumerate(kept):
+            piece = slices[index]
+            end = at + int(np.count_nonzero(keep))
+            self.points_base[at:end] = piece.xyz[keep] @ R.T + t
+            self.times[at:end] = piece.time[keep] + offset
+            self.node_of_point[at:end] = node
+            at = end
         self.nodes = np.asarray(node_times)
+
+    def figure_sample(self, max_points: int) -> tuple[F64, F64]:
+        """About ``max_points`` of the points (base_link) and their times, for the previews."""
+        step = max(len(self.times) // max(max_points, 1), 1)
+        return self.points_base[::step].copy(), self.times[::step].copy()
 
 
 def refine(
@@ -151,25 +163,33 @@ def refine(
             progress=advance,
         )
     refined = _padded(points.nodes, poses0, result.poses, initial, points.times)
-    cloud = Cloud.concatenate(
-        list(unwind_slices(slices, refined, T_base_scanner, gating=gate, time_offset=offset))
-    )
-    del slices
+    # the previews need a sample, the report the counts: the points themselves are let go
+    # before the cloud is placed (the slices hold the same points)
+    figure_points, figure_times = points.figure_sample(config.figure_points)
+    counts = {"slices": len(points.nodes), "points": len(points.times)}
+    nodes = points.nodes
+    del points
     with staged_outputs(out) as stage:  # the trajectory and its cloud appear together
         write_tum(stage / "trajectory.tum", refined)
-        write_cloud(stage / "cloud.laz", cloud)
+        # streamed as unwind writes cloud_unwound.laz: memory holds one batch of the cloud
+        with CloudWriter(stage / "cloud.laz", slice_extra=len(slices) > 65536) as writer:
+            for cloud in unwind_slices(
+                slices, refined, T_base_scanner, gating=gate, time_offset=offset
+            ):
+                writer.write(cloud)
+    del slices
     try:
-        _figures(out, points, poses0, result.poses, config.figure_points)
+        _figures(out, nodes, figure_points, figure_times, poses0, result.poses)
     except Exception as err:  # a preview must never fail the stage
         logger.warning("refine: no preview PNGs (%s)", err)
-    return _section(log, trajectory, scanner.topic, points, result, config)
+    return _section(log, trajectory, scanner.topic, counts, result, config)
 
 
 def _section(
     log: Path,
     trajectory: Path,
     topic: str,
-    points: _Points,
+    counts: dict[str, int],
     result: RefineResult,
     config: RefineConfig,
 ) -> Section:
@@ -179,8 +199,8 @@ def _section(
         "log": str(log),
         "trajectory_in": str(trajectory),
         "topic": topic,
-        "slices": len(points.nodes),
-        "points": len(points.points_base),
+        "slices": counts["slices"],
+        "points": counts["points"],
         "points_sections": result.points_sections,
         "points_semirigid": result.points_semirigid,
         "links": semirigid[-1].links if semirigid else (iterations[-1].links if iterations else 0),
@@ -219,7 +239,7 @@ def _padded(nodes: F64, before: F64, after: F64, initial: Trajectory, times: F64
     return Trajectory.from_matrices(np.concatenate(t_all), np.concatenate(T_all))
 
 
-def _figures(out: Path, points: _Points, before: F64, after: F64, max_points: int) -> None:
+def _figures(out: Path, nodes: F64, points_base: F64, times: F64, before: F64, after: F64) -> None:
     """Before/after previews: a top view, and a vertical section across the path at mid-survey."""
     import matplotlib
 
@@ -229,11 +249,8 @@ def _figures(out: Path, points: _Points, before: F64, after: F64, max_points: in
     from lasermap_cli.io.atomic import atomic_path
     from lasermap_cli.semirigid.poses import interpolate_points
 
-    nodes, times = points.nodes, points.times
-    step = max(len(times) // max_points, 1)
-    pick = np.arange(0, len(times), step)
     clouds = [
-        interpolate_points(nodes, P[:, :3, :3], P[:, :3, 3], times[pick], points.points_base[pick])
+        interpolate_points(nodes, P[:, :3, :3], P[:, :3, 3], times, points_base)
         for P in (before, after)
     ]
     fig, axes = plt.subplots(1, 2, figsize=(14, 7), sharex=True, sharey=True)
