@@ -222,31 +222,45 @@ class NormalEquations:
         _accumulate(self.rhs, node, -grad)
 
     def matrix(self) -> sp.bsr_matrix:
-        """The matrix in 6 × 6 blocks (block-sparse rows: the fastest product for CG)."""
-        lo = np.concatenate([*self._lo, np.zeros(0, np.int64)])
-        hi = np.concatenate([*self._hi, np.zeros(0, np.int64)])
-        off = np.concatenate([*self._off, np.zeros((0, 6, 6))])
-        for k, band in self.bands.items():
-            lo = np.concatenate([lo, np.arange(self.n - k)])
-            hi = np.concatenate([hi, np.arange(k, self.n)])
-            off = np.concatenate([off, band])
+        """The matrix in 6 × 6 blocks (block-sparse rows: the fastest product for CG).
+
+        The blocks off the chain (links, stencil bands) are merged per node pair first, so that
+        every (row, column) is one block; each block is then written once into its place in
+        row order (no concatenated copy of all blocks, no second copy in sorted order)."""
+        n = self.n
+        lo = [*self._lo, *(np.arange(n - k) for k in self.bands)]
+        hi = [*self._hi, *(np.arange(k, n) for k in self.bands)]
+        far_lo = np.concatenate([*lo, np.zeros(0, np.int64)]).astype(np.int64)
+        far_hi = np.concatenate([*hi, np.zeros(0, np.int64)]).astype(np.int64)
+        off = np.concatenate([*self._off, *self.bands.values(), np.zeros((0, 6, 6))])
+        key = far_lo * n + far_hi
+        uniq, inverse = np.unique(key, return_inverse=True)
+        if len(uniq) < len(key):  # the same pair from several calls, or a link on a band
+            merged = np.zeros((len(uniq), 6, 6))
+            _accumulate(merged, inverse.astype(np.int64), off)
+            off, far_lo, far_hi = merged, uniq // n, uniq % n
         chain = np.arange(len(self.next))
-        rows = np.concatenate([np.arange(self.n), chain, chain + 1, lo, hi])
-        cols = np.concatenate([np.arange(self.n), chain + 1, chain, hi, lo])
-        key = rows * self.n + cols
-        order = np.argsort(key, kind="stable")
-        blocks = np.concatenate(
-            [self.diag, self.next, np.swapaxes(self.next, 1, 2), off, np.swapaxes(off, 1, 2)]
-        )[order]
-        key = key[order]
-        # merge duplicate (row, col) blocks (far links of the same pair from separate calls)
-        first = np.concatenate([[True], key[1:] != key[:-1]])
-        if not first.all():
-            blocks = np.add.reduceat(blocks, np.flatnonzero(first), axis=0)
-            key = key[first]
-        rows, cols = key // self.n, key % self.n
-        indptr = np.searchsorted(rows, np.arange(self.n + 1))
-        return sp.bsr_matrix((blocks, cols, indptr), shape=(6 * self.n, 6 * self.n))
+        diagonal = np.arange(n)
+        parts = [
+            (diagonal, diagonal, self.diag, False),
+            (chain, chain + 1, self.next, False),
+            (chain + 1, chain, self.next, True),
+            (far_lo, far_hi, off, False),
+            (far_hi, far_lo, off, True),
+        ]
+        rows = np.concatenate([r for r, _, _, _ in parts])
+        cols = np.concatenate([c for _, c, _, _ in parts])
+        order = np.argsort(rows * n + cols)
+        place = np.empty_like(order)
+        place[order] = np.arange(len(order))
+        data = np.empty((len(order), 6, 6))
+        start = 0
+        for r, _, blocks, transposed in parts:
+            end = start + len(r)
+            data[place[start:end]] = np.swapaxes(blocks, 1, 2) if transposed else blocks
+            start = end
+        indptr = np.searchsorted(rows[order], np.arange(n + 1))
+        return sp.bsr_matrix((data, cols[order], indptr), shape=(6 * n, 6 * n))
 
     def _band(self) -> F64:
         """Upper banded storage (6w, 6n) of the block-banded part, w blocks wide: the diagonal
