@@ -50,3 +50,39 @@ def test_real_survey_ok_broken_survey_failed(
     assert rows["broken"]["status"] == "failed"
     assert "internal error" not in rows["broken"]["error"]  # a clear LogError, not a crash
     assert "broken.bag" in rows["broken"]["error"]
+
+
+def test_batch_on_a_dask_cluster_by_address(tmp_path: Path) -> None:
+    """`lasermap batch --executor dask --scheduler tcp://…` sends two real surveys to a
+    running cluster (started here, one worker thread) and gathers their outputs."""
+    distributed = pytest.importorskip("distributed")
+    from lasermap_cli.cli import main
+    from lasermap_cli.simulate import preset_config, simulate_survey, write_survey
+
+    logs = [
+        write_survey(simulate_survey(preset_config("tiny", seed=s)), tmp_path / f"s{s}", fmt="bag")
+        for s in (2, 3)
+    ]
+    renamed = []
+    for log in logs:  # both simulated logs are survey.bag: one output folder each by name
+        target = log.with_name(f"{log.parent.name}.bag")
+        log.rename(target)
+        renamed.append(target)
+    root = tmp_path / "results"
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        argv = ["batch", *map(str, renamed), "-o", str(root), "--pipeline", "profiler_only"]
+        argv += ["--executor", "dask", "--scheduler", cluster.scheduler_address]
+        with pytest.raises(SystemExit) as exit_:
+            main(argv)
+    assert exit_.value.code == 0
+    summary = json.loads((root / "summary.json").read_text())
+    assert summary["executor"] == "dask"
+    assert summary["scheduler"] == cluster.scheduler_address
+    rows = {row["name"]: row for row in summary["results"]}
+    assert set(rows) == {"s2", "s3"}
+    for name, row in rows.items():
+        assert row["status"] == "ok", row["error"]
+        assert (root / name / "trajectory_2d.tum").is_file()
+        assert row["summary"]["stages"]["slam2d"]["status"] == "done"
