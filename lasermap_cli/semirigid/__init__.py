@@ -4,10 +4,10 @@ optimised until the cloud agrees with itself.
 `refine_trajectory` is the entry point (arrays and a `RefineParams` in, refined slice poses and
 per-iteration figures out; the refine stage in `lasermap_cli.stages.refine` does the I/O);
 `semirigid.Refinement` owns the problem's state. The steps live in small modules: `pairs`
-(closest points far apart in time, normals), `coarse` (the optional coarse step: sections
+(closest points far apart in time over a compiled hash grid, normals), `coarse` (the optional coarse step: sections
 registered pairwise, revisits, a pose graph in x, y and heading), `consistent` (LUM over
 sections), `linear`
-(block-sparse system and factorisation), `terms` (chain, position prior, floor, gauge), `robust`
+(block-sparse system and factorisation), `banded` (the compiled banded Cholesky and PCG), `terms` (chain, position prior, floor, gauge), `robust`
 (M-estimator weights), `ground` (floor plane), `poses` (interpolation and twist updates),
 `sections` (subsampling, section representatives), `params` (the parameters).
 """
