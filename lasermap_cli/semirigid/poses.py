@@ -12,11 +12,13 @@ An update is a twist ``ξ = (δt, ω)`` per pose applied on the left in the map 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit, prange
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 __all__ = [
     "apply_twists",
+    "blend_points",
     "correction_steps",
     "interpolate_points",
     "node_interval",
@@ -73,6 +75,37 @@ def interpolate_points(
             origin = np.repeat(t[:1], hi - lo, axis=0)
         out[lo:hi] = np.einsum("nij,nj->ni", R[i], local) + origin
     return out
+
+
+@njit(cache=True, parallel=True)
+def _blend_points(R: F64, t: F64, lo: NDArray[np.int64], alpha: F64, points: F64) -> F64:
+    out = np.empty_like(points)
+    for k in prange(len(points)):
+        i = lo[k]
+        a = alpha[k]
+        for r in range(3):
+            pa = t[i, r]
+            pb = t[i + 1, r]
+            for c in range(3):
+                pa += R[i, r, c] * points[k, c]
+                pb += R[i + 1, r, c] * points[k, c]
+            out[k, r] = pa + a * (pb - pa)
+    return out
+
+
+def blend_points(R: F64, t: F64, lo: NDArray[np.int64], alpha: F64, points: F64) -> F64:
+    """``(1 − α) C_lo p + α C_lo+1 p`` per point: each moved by the blend of the corrections
+    ``C = (R, t)`` of the two nodes around it. Compiled, points in parallel: the gathered
+    (P, 3, 3) rotations of the array version cost ≈200 MB and 0.3 s per million points."""
+    return np.asarray(
+        _blend_points(
+            np.ascontiguousarray(R, np.float64),
+            np.ascontiguousarray(t, np.float64),
+            np.ascontiguousarray(lo, np.int64),
+            np.ascontiguousarray(alpha, np.float64),
+            np.ascontiguousarray(points, np.float64),
+        )
+    )
 
 
 def apply_twists(R: F64, t: F64, xi: F64) -> tuple[F64, F64]:

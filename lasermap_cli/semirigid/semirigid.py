@@ -57,7 +57,12 @@ from lasermap_cli.semirigid.pairs import (
     time_blocks,
 )
 from lasermap_cli.semirigid.params import RefineParams
-from lasermap_cli.semirigid.poses import apply_twists, interpolate_points, node_interval
+from lasermap_cli.semirigid.poses import (
+    apply_twists,
+    blend_points,
+    interpolate_points,
+    node_interval,
+)
 from lasermap_cli.semirigid.robust import robust_scale, robust_weights
 from lasermap_cli.semirigid.sections import (
     nearest_section,
@@ -297,11 +302,8 @@ class Refinement:
 
     def blended(self, points: F64) -> F64:
         """Map positions of the semi-rigid ``points``: the blend of the two corrections."""
-        lo, alpha = self.blend.lo, self.blend.alpha
-        assert alpha is not None
-        a = np.einsum("nij,nj->ni", self.R[lo], points) + self.t[lo]
-        b = np.einsum("nij,nj->ni", self.R[lo + 1], points) + self.t[lo + 1]
-        return a + alpha[:, None] * (b - a)
+        assert self.blend.alpha is not None
+        return blend_points(self.R, self.t, self.blend.lo, self.blend.alpha, points)
 
     # --- the floor
     def _initial_floor(self) -> float | None:

@@ -18,6 +18,7 @@ from lasermap_cli.semirigid.linear import Blend, NormalEquations, point_jacobian
 from lasermap_cli.semirigid.pairs import closest_pairs, estimate_normals, neighbourhoods
 from lasermap_cli.semirigid.poses import (
     apply_twists,
+    blend_points,
     correction_steps,
     interpolate_points,
     node_interval,
@@ -282,3 +283,19 @@ def test_pcg_and_lu_agree_on_a_chain_with_links() -> None:
     eq.add_links(a, a + 10, np.einsum("nij,nkj->nik", G, G), rng.normal(size=(40, 6)))
     _fix_first(eq)
     np.testing.assert_allclose(eq.solve("pcg", rtol=1e-12), eq.solve("lu"), atol=1e-7)
+
+
+def test_blend_points_moves_each_point_by_the_blend_of_two_corrections() -> None:
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(7)
+    R = Rotation.random(6, random_state=8).as_matrix()
+    t = rng.normal(size=(6, 3))
+    lo = rng.integers(0, 5, 200)
+    alpha = rng.random(200)
+    points = rng.normal(size=(200, 3)) * 10
+    a = np.einsum("nij,nj->ni", R[lo], points) + t[lo]
+    b = np.einsum("nij,nj->ni", R[lo + 1], points) + t[lo + 1]
+    np.testing.assert_allclose(
+        blend_points(R, t, lo, alpha, points), a + alpha[:, None] * (b - a), atol=1e-12
+    )
