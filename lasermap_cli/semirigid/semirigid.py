@@ -185,7 +185,7 @@ class PointSample:
         return len(self.times)
 
 
-SAMPLE_CHUNK_POINTS = 2_000_000  # points placed and voxel-sampled at a time (about 200 MB)
+SAMPLE_CHUNK_POINTS = 1_000_000  # points placed and voxel-sampled at a time (≈175 MB of temporaries)
 
 
 def _samples(
