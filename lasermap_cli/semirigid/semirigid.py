@@ -185,7 +185,8 @@ class PointSample:
         return len(self.times)
 
 
-SAMPLE_CHUNK_POINTS = 1_000_000  # points placed and voxel-sampled at a time (≈175 MB of temporaries)
+# points placed and voxel-sampled at a time (≈175 MB of temporaries)
+SAMPLE_CHUNK_POINTS = 1_000_000
 
 
 def _samples(
