@@ -201,7 +201,9 @@ def _samples(
     """The section and the semi-rigid samples (`voxel_subsample` per section, per slice) of the
     points placed by the input poses, placed and sampled in pieces of whole sections so that
     memory holds one piece, not a copy of the survey (slices in order; otherwise at once). The
-    voxels are aligned on the centred map's origin, whatever the piece."""
+    voxels are aligned on the minimum corner of all the placed points, whatever the piece: the
+    sample of sampling at once, point for point (a grid of another phase moved the evaluated
+    rotation RMSE by up to 0.03° and the cloud's share within 2 cm by about one point)."""
     every = max(params.section_every, 1)
     sections = nodes // every
     starts = np.flatnonzero(np.diff(sections)) + 1  # the first point of each section
@@ -211,7 +213,12 @@ def _samples(
         marks = np.arange(SAMPLE_CHUNK_POINTS, len(nodes), SAMPLE_CHUNK_POINTS)
         cut = starts[np.minimum(np.searchsorted(starts, marks), len(starts) - 1)]
         cuts = sorted({0, len(nodes), *(int(c) for c in cut)})
-    origin = np.zeros(3)
+    # the cells start at the placed points' minimum corner (as sampling them at once did), found
+    # by a first pass: one more placing (≈5 % of the refinement's CPU) for the same sample
+    origin = np.full(3, np.inf)
+    for lo, hi in itertools.pairwise(cuts):
+        world = interpolate_points(node_times, R0, t0, times[lo:hi], points_base[lo:hi])
+        origin = np.minimum(origin, world.min(axis=0))
     plans = [
         (sections, params.section_voxel, params.section_iterations > 0),
         (nodes, params.semirigid_voxel, True),
