@@ -143,10 +143,10 @@ def calibrate(
     rig_out = replace(
         resolved.rig().with_sensor(calibrated.role, calibrated.mount), carrier_lean_deg=lean
     )
-    final = mount_problem(pool, calibrated, traj, time_margin=margin)
+    leaned = with_carrier_lean(traj, result.lean_deg)  # the calibrated mount's trajectory
+    final = mount_problem(pool, calibrated, leaned, time_margin=margin)
     profiler_report: Section | None = None
     if config.profiler and resolved.profiler is not None and resolved.profiler.source != "base":
-        leaned = with_carrier_lean(traj, result.lean_deg)
         fit = _fit_profiler(log, resolved.profiler, leaned, final, config)
         if fit is not None:
             profiler_report = {"topic": resolved.profiler.topic, **fit.summary()}
