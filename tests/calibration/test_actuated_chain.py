@@ -25,6 +25,7 @@ from lasermap_cli.io.sensors import JointMotion, SensorOptions, TfMotion, resolv
 from lasermap_cli.simulate import preset_config, simulate_survey, write_survey
 from lasermap_cli.stages.calibrate import calibrate
 from lasermap_cli.stages.unwind import unwind
+from tests.scene_mesh import mesh_distance
 
 JOINT = "laser_rotation"  # not the simulator's default name
 #: seconds of survey: the mount's yaw is weakly observed in shorter walks of the tiny scene
@@ -49,14 +50,7 @@ def _survey(angle_on: str, seed: int, root: Path) -> tuple[Any, Path]:
 
 
 def _inlier_rms(survey: Any, xyz: np.ndarray) -> float:
-    import open3d as o3d
-
-    verts, tris = survey.scene.mesh()
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(np.asarray(verts, np.float32)), o3d.core.Tensor(np.asarray(tris, np.uint32))
-    )
-    d = scene.compute_distance(o3d.core.Tensor(xyz.astype(np.float32))).numpy()
+    d = mesh_distance(survey.scene)(xyz)
     inliers = d < 0.10
     assert inliers.mean() > 0.95
     return float(np.sqrt(np.mean(d[inliers] ** 2)))

@@ -10,6 +10,7 @@ import pytest
 from numpy.typing import NDArray
 
 from lasermap_cli.simulate import SimulatedSurvey, preset_config, simulate_survey, write_survey
+from tests.scene_mesh import mesh_distance as mesh_distance_to
 
 #: a quarter-resolution Kinect v2 (same field of view) at 5 Hz: a few seconds to simulate
 CAMERA = {"width": 128, "height": 106, "rate": 5.0}
@@ -42,16 +43,4 @@ def scene_distance(
     depth_survey: SimulatedSurvey,
 ) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
     """Unsigned distance of world points to the static scene mesh (open3d)."""
-    import open3d as o3d
-
-    vertices, triangles = depth_survey.scene.mesh()
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32))
-    )
-
-    def distance(points: NDArray[np.float64]) -> NDArray[np.float64]:
-        query = o3d.core.Tensor(np.asarray(points, dtype=np.float32))
-        return scene.compute_distance(query).numpy().astype(np.float64)
-
-    return distance
+    return mesh_distance_to(depth_survey.scene)

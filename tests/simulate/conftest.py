@@ -10,6 +10,7 @@ import pytest
 from numpy.typing import NDArray
 
 from lasermap_cli.simulate import SimulatedSurvey, preset_config, simulate_survey, write_survey
+from tests.scene_mesh import mesh_distance as mesh_distance_to
 
 
 @pytest.fixture(scope="package")
@@ -30,16 +31,4 @@ def mesh_distance(
     tiny_survey: SimulatedSurvey,
 ) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
     """Unsigned distance of world points to the static scene mesh (open3d)."""
-    import open3d as o3d
-
-    vertices, triangles = tiny_survey.scene.mesh()
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32))
-    )
-
-    def distance(points: NDArray[np.float64]) -> NDArray[np.float64]:
-        query = o3d.core.Tensor(np.asarray(points, dtype=np.float32))
-        return scene.compute_distance(query).numpy().astype(np.float64)
-
-    return distance
+    return mesh_distance_to(tiny_survey.scene)
