@@ -11,11 +11,14 @@ min_separation: 1.5      # pairs only between points recorded this far apart, s:
 # --- step 0: coarse before fine (issue 21): rigid sections of the walk registered against each
 # other by point-to-plane ICP in x, y and heading (the association shrinking level by level,
 # a prior holding what the surfaces leave free, e.g. along a bare corridor), revisits found
-# within a radius growing with the distance walked, one pose graph over the sections (robust,
-# scipy); height, roll and pitch are left alone (the floor holds). Off: on injected drift
-# (0.5 m / 2° / 5 cm, sample preset, seeds 1-4) it lowers the final ATE on three seeds of four
-# (127-152 mm → 48-87 mm) and raises it on one (137 → 143 mm); the registration of clouds
-# still blurred by the gait is biased (≈1° per link) — tests/benchmarks/bench_refine_drift.py
+# within a radius growing with the distance walked, one robust pose graph over the sections
+# (Levenberg-Marquardt); each round rebuilds the sections from the last one's poses; height,
+# roll and pitch are left alone (the floor holds). Off: it repairs a drifted input (paper
+# preset, seed 1, 0.5 m / 2° / 5 cm drift in the relative motion: 6-DoF ATE 88.6 → 18.7 mm,
+# cloud RMS 45.9 → 8.8 mm against 5.3 mm with the truth) but costs a good one (the same seed
+# without drift: 6.5 → 12.7 mm, 6.2 → 7.9 mm): the step's own error is about 2 cm (19-35 mm
+# ATE after it from inputs at 6.5-99 mm, even from the semi-rigid step's sharp result), cause
+# not found yet — tests/benchmarks/results/refine_drift.json
 coarse: false
 coarse_section_s: 3.0    # a section every this many seconds (one sweep of the scanner's head)
 coarse_voxel: 0.1        # finest voxel of the section clouds, m

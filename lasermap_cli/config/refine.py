@@ -32,7 +32,9 @@ class RefineConfig(StageConfig):
         0.05, gt=0, le=1, description="share of a section's points paired to keep a link"
     )
     coarse_neighbours: int = Field(2, ge=0, description="sections linked along the walk")
-    coarse_rounds: int = Field(2, ge=1, description="register + solve rounds")
+    coarse_rounds: int = Field(
+        2, ge=1, description="rounds of build sections + register + solve, each from the last"
+    )
     coarse_odometry_sigma: float = Field(
         0.05, gt=0, description="σ of the input's relative motion, m/√m walked"
     )

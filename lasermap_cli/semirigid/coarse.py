@@ -3,18 +3,24 @@
 Paper 002 §4.3 first splits the trajectory into sections and matches them by globally consistent
 scan matching; the semi-rigid step then starts from the corrected poses. Here:
 
-- a *section* is a few seconds of slices placed by the input trajectory, expressed in the frame
-  of its representative slice (its x, y and heading);
+- a *section* is a few seconds of slices placed by the current trajectory, expressed in the
+  frame of its representative slice (its x, y and heading);
 - *candidate links* (`candidate_links`): the next sections along the walk, and *revisits* — any
   two sections whose rigs lie within a radius that grows with the distance walked between them
-  (the drift the input may have gathered, as slam2d's loop search);
-- each candidate is registered by point-to-plane ICP (open3d) with a wide association that
-  shrinks level by level (``coarse_match_start`` halved down to ``coarse_match_end``), and kept
-  when enough of its points found a partner at the last level (``coarse_min_overlap``);
+  (the drift the input may have gathered, as slam2d's loop search); a candidate whose clouds
+  cannot overlap enough (no cell of one near enough of the other's) is not registered;
+- each candidate is registered by point-to-plane ICP with a wide association that shrinks
+  level by level (from 3σ of the guess, at most ``coarse_match_start``, halved down to
+  ``coarse_match_end``), and kept when enough of its points found a partner at the last level
+  (``coarse_min_overlap``); candidates are registered on every core (threads);
 - the kept links, with their point-to-plane information (which directions the surfaces pinned:
   along a bare corridor only across and the heading), and the input trajectory's own relative
   motion between consecutive sections (σ growing with the distance walked) form a pose graph
-  over the sections' x, y and heading, solved by sparse nonlinear least squares (scipy);
+  over the sections' x, y and heading, solved robustly by Levenberg–Marquardt with analytic
+  SE(2) Jacobians and a sparse direct solve;
+- *rounds*: a section is rigid only as far as the input's error is constant across its
+  seconds; each round rebuilds the sections from the last round's poses, so the bend that a
+  fast-growing error leaves in them shrinks with the error;
 - *the ground plane holds*: the coarse step moves the trajectory in x, y and heading only, never
   in height, roll or pitch, so correcting a stretch cannot tilt the floor (the semi-rigid step
   then adds the per-slice 6-DoF motion against the floor plane).
@@ -25,15 +31,17 @@ The correction of every slice is blended linearly between its two section repres
 from __future__ import annotations
 
 import logging
+import os
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
-from scipy.sparse import lil_matrix
+from scipy.sparse import csr_matrix, diags
+from scipy.sparse.linalg import spsolve
 from scipy.spatial import cKDTree
 
 from lasermap_cli.semirigid.pairs import estimate_normals, neighbourhoods
@@ -280,22 +288,71 @@ def _sqrt_info(info: F64) -> F64:
     return (vec * np.sqrt(np.maximum(val, 0.0))).T
 
 
-def _solve_weighted(poses: F64, a: I64, b: I64, z: F64, L: F64) -> F64:
-    """The poses minimising Σ ‖L_e (z_e⁻¹ ∘ a⁻¹ ∘ b)‖², the first held (scipy, sparse)."""
+def _edge_errors(poses: F64, a: I64, b: I64, z: F64) -> tuple[F64, F64, F64]:
+    """Each edge's error ``z⁻¹ ∘ a⁻¹ ∘ b`` (E, 3) and its Jacobians (E, 3, 3) with respect to
+    pose a's and pose b's (x, y, θ)."""
+    pa, pb = poses[a], poses[b]
+    err = _between(z, _between(pa, pb))
+    ca, sa = np.cos(pa[:, 2]), np.sin(pa[:, 2])
+    cz, sz = np.cos(z[:, 2]), np.sin(z[:, 2])
+    # err_t = R_zᵀ R_aᵀ (t_b − t_a): R_zᵀR_aᵀ is the rotation by −(θ_z + θ_a)
+    c, s = np.cos(z[:, 2] + pa[:, 2]), np.sin(z[:, 2] + pa[:, 2])
+    Rt = np.zeros((len(a), 2, 2))
+    Rt[:, 0, 0], Rt[:, 0, 1], Rt[:, 1, 0], Rt[:, 1, 1] = c, s, -s, c
+    dt = pb[:, :2] - pa[:, :2]
+    # d(R_aᵀ dt)/dθ_a, then rotated by R_zᵀ
+    dRa = np.column_stack([-sa * dt[:, 0] + ca * dt[:, 1], -ca * dt[:, 0] - sa * dt[:, 1]])
+    dth = np.column_stack([cz * dRa[:, 0] + sz * dRa[:, 1], -sz * dRa[:, 0] + cz * dRa[:, 1]])
+    Ja = np.zeros((len(a), 3, 3))
+    Jb = np.zeros((len(a), 3, 3))
+    Ja[:, :2, :2], Ja[:, :2, 2], Ja[:, 2, 2] = -Rt, dth, -1.0
+    Jb[:, :2, :2], Jb[:, 2, 2] = Rt, 1.0
+    return err, Ja, Jb
+
+
+def _solve_weighted(poses: F64, a: I64, b: I64, z: F64, L: F64, *, iterations: int = 50) -> F64:
+    """The poses minimising Σ ‖L_e (z_e⁻¹ ∘ a⁻¹ ∘ b)‖², the first held: Levenberg–Marquardt
+    with the analytic SE(2) Jacobians and a sparse direct solve of the normal equations."""
     n = len(poses)
+    if n < 2:
+        return poses.copy()
+    rows = np.arange(3 * len(a)).reshape(-1, 3)
+    cols_a = 3 * a[:, None] + np.arange(3)
+    cols_b = 3 * b[:, None] + np.arange(3)
+    current = poses.copy()
 
-    def residuals(x: F64) -> F64:
-        q = np.vstack([poses[:1], x.reshape(-1, 3)])
+    def cost(q: F64) -> float:
         err = _between(z, _between(q[a], q[b]))
-        return np.einsum("eij,ej->ei", L, err).ravel()
+        r = np.einsum("eij,ej->ei", L, err)
+        return float(np.sum(r * r))
 
-    sparsity = lil_matrix((3 * len(a), 3 * (n - 1)), dtype=np.int8)
-    for k, (i, j) in enumerate(zip(a, b, strict=True)):
-        for node in (i, j):
-            if node > 0:
-                sparsity[3 * k : 3 * k + 3, 3 * (node - 1) : 3 * node] = 1
-    fit = least_squares(residuals, poses[1:].ravel(), jac_sparsity=sparsity, method="trf")
-    return np.vstack([poses[:1], fit.x.reshape(-1, 3)])
+    lam, value = 1e-6, cost(current)
+    for _ in range(iterations):
+        err, Ja, Jb = _edge_errors(current, a, b, z)
+        r = np.einsum("eij,ej->ei", L, err).ravel()
+        LJa, LJb = np.einsum("eij,ejk->eik", L, Ja), np.einsum("eij,ejk->eik", L, Jb)
+        data = np.concatenate([LJa.ravel(), LJb.ravel()])
+        rr = np.concatenate([np.repeat(rows, 3, axis=1).ravel()] * 2)
+        cc = np.concatenate([np.tile(cols_a, 3).ravel(), np.tile(cols_b, 3).ravel()])
+        J = csr_matrix((data, (rr, cc)), shape=(len(r), 3 * n))[:, 3:]  # the first held
+        H = (J.T @ J).tocsc()
+        g = J.T @ r
+        diag = H.diagonal()
+        while True:
+            step = spsolve(H + diags(lam * np.maximum(diag, 1e-12)), -g)
+            trial = current.copy()
+            trial[1:] += step.reshape(-1, 3)
+            new = cost(trial)
+            if new <= value or lam > 1e8:
+                break
+            lam *= 10.0
+        if new > value:
+            break
+        current, improvement, value = trial, value - new, new
+        lam = max(lam * 0.1, 1e-9)
+        if improvement <= 1e-12 * max(value, 1e-300) or np.abs(step).max() < 1e-9:
+            break
+    return current
 
 
 _CHI2_3_MEDIAN = 2.366  # the median of a χ² with 3 degrees of freedom
@@ -410,41 +467,83 @@ class CoarseResult:
         }
 
 
-def register_sections(
-    sections: list[_Section], poses: F64, walked: F64, params: RefineParams
-) -> tuple[F64, list[Edge], int]:
-    """Register the candidate links of ``sections`` (their frames at ``poses`` (S, 3)) and solve
-    the pose graph, ``coarse_rounds`` times (each round re-searching from the last solution).
-    Returns the section poses, the registration edges of the last round and its candidates."""
-    p = params
-    current = poses.copy()
-    edges: list[Edge] = []
-    n_candidates = 0
-    for _ in range(max(p.coarse_rounds, 1)):
-        cand = candidate_links(
-            current,
-            walked,
-            radius=p.loop_radius,
-            growth=p.loop_radius_growth,
-            neighbours=p.coarse_neighbours,
-        )
-        n_candidates = len(cand)
-        edges = []
-        for a, b, loop in zip(cand.lo, cand.hi, cand.loop, strict=True):
-            init = _between(current[a], current[b])
-            prior = _odometry_information(abs(walked[b] - walked[a]), p)
-            z, info, overlap, pairs = _register_pair(sections[a], sections[b], init, prior, p)
-            if overlap < p.coarse_min_overlap or pairs < p.section_min_pairs:
-                continue
-            edges.append(
-                Edge(int(a), int(b), z, info, loop=bool(loop), overlap=overlap, pairs=pairs)
+def _cell_keys(section: _Section, frame: F64, cell: float, *, dilate: bool) -> I64:
+    """The ``cell``-sized map cells (x, y, z) of a section's flat, upright points placed at
+    ``frame``, as sorted unique keys; ``dilate`` adds every cell's 26 neighbours."""
+    pts = section.level(section.params.coarse_voxel)[0]
+    c, s = np.cos(frame[2]), np.sin(frame[2])
+    world = np.column_stack(
+        [frame[0] + c * pts[:, 0] - s * pts[:, 1], frame[1] + s * pts[:, 0] + c * pts[:, 1]]
+    )
+    ijk = np.floor(np.column_stack([world, pts[:, 2]]) / cell).astype(np.int64)
+    if dilate:
+        offsets = np.stack(np.meshgrid(*[np.arange(-1, 2)] * 3, indexing="ij"), -1).reshape(-1, 3)
+        ijk = (ijk[:, None, :] + offsets[None]).reshape(-1, 3)
+    span = np.int64(1 << 20)
+    return np.unique(((ijk[:, 0] + span // 2) * span + (ijk[:, 1] + span // 2)) * span + ijk[:, 2])
+
+
+def _worth_registering(
+    sections: list[_Section], frames: F64, cand: SectionLinks, params: RefineParams
+) -> NDArray[np.bool_]:
+    """Candidates whose sections can overlap enough: the share of b's cells (of the widest
+    association distance) with a cell of a at most one cell away is at least
+    ``coarse_min_overlap`` (the share of b's points that must pair at the end; a point that
+    pairs lies in such a cell). Registering the others would only reject them, slowly."""
+    cell = params.coarse_match_start
+    own = [_cell_keys(sec, f, cell, dilate=False) for sec, f in zip(sections, frames, strict=True)]
+    near = [_cell_keys(sec, f, cell, dilate=True) for sec, f in zip(sections, frames, strict=True)]
+    keep = np.zeros(len(cand), bool)
+    for k, (a, b) in enumerate(zip(cand.lo, cand.hi, strict=True)):
+        if len(own[b]):
+            keep[k] = (
+                np.isin(own[b], near[a], assume_unique=True).mean() >= params.coarse_min_overlap
             )
-        odometry = [
-            _odometry_edge(s, s + 1, poses[s], poses[s + 1], walked[s + 1] - walked[s], p)
-            for s in range(len(poses) - 1)
-        ]
-        current, _ = solve_pose_graph(current, odometry + edges, robust_c=p.robust_c)
-    return current, edges, n_candidates
+    return keep
+
+
+def _threads(params: RefineParams) -> int:
+    """Registration threads: ``workers`` (−1: every core)."""
+    return (os.cpu_count() or 1) if params.workers < 0 else max(int(params.workers), 1)
+
+
+def register_sections(
+    sections: list[_Section], frames: F64, odometry_frames: F64, walked: F64, params: RefineParams
+) -> tuple[F64, list[Edge], int]:
+    """Register the candidate links of ``sections`` (their frames at ``frames`` (S, 3)) and solve
+    the pose graph with the input trajectory's own relative motion (``odometry_frames``, the
+    sections' frames as the input placed them). Returns the section poses, the registration
+    edges and how many candidates were tried (after the overlap test)."""
+    p = params
+    cand = candidate_links(
+        frames,
+        walked,
+        radius=p.loop_radius,
+        growth=p.loop_radius_growth,
+        neighbours=p.coarse_neighbours,
+    )
+    tried = np.flatnonzero(_worth_registering(sections, frames, cand, p))
+
+    def register(k: int) -> Edge | None:
+        a, b = int(cand.lo[k]), int(cand.hi[k])
+        init = _between(frames[a], frames[b])
+        prior = _odometry_information(abs(walked[b] - walked[a]), p)
+        z, info, overlap, pairs = _register_pair(sections[a], sections[b], init, prior, p)
+        if overlap < p.coarse_min_overlap or pairs < p.section_min_pairs:
+            return None
+        return Edge(a, b, z, info, loop=bool(cand.loop[k]), overlap=overlap, pairs=pairs)
+
+    # the k-d tree queries and the normal estimates release the GIL: threads share the cores
+    with ThreadPoolExecutor(max_workers=_threads(p)) as pool:
+        edges = [e for e in pool.map(register, tried) if e is not None]
+    odometry = [
+        _odometry_edge(
+            s, s + 1, odometry_frames[s], odometry_frames[s + 1], walked[s + 1] - walked[s], p
+        )
+        for s in range(len(frames) - 1)
+    ]
+    solved, _ = solve_pose_graph(frames, odometry + edges, robust_c=p.robust_c)
+    return solved, edges, len(tried)
 
 
 def _sigma(n_sections: int, edges: list[Edge]) -> F64:
@@ -469,6 +568,45 @@ def _sigma(n_sections: int, edges: list[Edge]) -> F64:
     return out
 
 
+def _local_points(points_base: F64, node_of_point: I64, idx: I64, poses: F64, frame: F64) -> F64:
+    """Points ``idx`` placed by their slices' ``poses`` and expressed in ``frame`` (x, y,
+    heading; heights stay map heights)."""
+    nd = node_of_point[idx]
+    world = np.einsum("pij,pj->pi", poses[nd, :3, :3], points_base[idx]) + poses[nd, :3, 3]
+    c, si = np.cos(frame[2]), np.sin(frame[2])
+    dx, dy = world[:, 0] - frame[0], world[:, 1] - frame[1]
+    return np.column_stack([c * dx + si * dy, -si * dx + c * dy, world[:, 2]])
+
+
+def _apply_corrections(
+    poses: F64, planar: F64, node_times: F64, reps: I64, frames: F64, solved: F64
+) -> F64:
+    """``poses`` (N, 4, 4) moved in x, y and heading by the section corrections ``frames`` →
+    ``solved`` (S, 3), each slice's blended linearly in time between its two representatives
+    (``planar``: the poses' own x, y, unwrapped heading)."""
+    n = len(poses)
+    k = np.clip(np.searchsorted(reps, np.arange(n), side="right") - 1, 0, max(len(reps) - 2, 0))
+    if len(reps) > 1:
+        t_lo, t_hi = node_times[reps[k]], node_times[reps[k + 1]]
+        alpha = np.clip((node_times - t_lo) / np.maximum(t_hi - t_lo, 1e-9), 0.0, 1.0)
+    else:
+        k, alpha = np.zeros(n, np.int64), np.zeros(n)
+    hi = np.minimum(k + 1, len(reps) - 1)
+    # a slice moved with each representative's correction (applied about that representative)
+    moved_lo = _compose(solved[k], _between(frames[k], planar))
+    moved_hi = _compose(solved[hi], _between(frames[hi], planar))
+    dth_lo = np.angle(np.exp(1j * (moved_lo[:, 2] - planar[:, 2])))
+    dth_hi = np.angle(np.exp(1j * (moved_hi[:, 2] - planar[:, 2])))
+    dyaw = (1.0 - alpha) * dth_lo + alpha * dth_hi
+    out = poses.copy()
+    cz, sz = np.cos(dyaw), np.sin(dyaw)
+    Rz = np.zeros((n, 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = cz, -sz, sz, cz, 1.0
+    out[:, :3, :3] = np.einsum("nij,njk->nik", Rz, poses[:, :3, :3])
+    out[:, :2, 3] = (1.0 - alpha)[:, None] * moved_lo[:, :2] + alpha[:, None] * moved_hi[:, :2]
+    return out
+
+
 def coarse_register(
     points_base: F64,
     node_of_point: I64,
@@ -482,7 +620,8 @@ def coarse_register(
     poses (x, y and heading only: height, roll and pitch stay as given, the floor holds).
 
     points_base: (P, 3) points in base_link; node_of_point: (P,) their slice; node_times: (N,);
-    poses: (N, 4, 4) the input ``T_map_base``. ``progress`` advances once per section built."""
+    poses: (N, 4, 4) the input ``T_map_base``. ``progress`` advances once per section built
+    (``coarse_rounds`` times per section)."""
     clock = time.perf_counter()
     p = params
     n = len(node_times)
@@ -496,43 +635,36 @@ def coarse_register(
     section_of_node = np.searchsorted(bounds, node_times).astype(np.int64)
     order = np.argsort(node_of_point, kind="stable")
     starts = np.searchsorted(node_of_point[order], np.arange(n + 1))
-    sections: list[_Section] = []
-    frames = planar[reps]
-    for s in range(len(reps)):
-        nodes = np.flatnonzero(section_of_node == s)
-        idx = order[starts[nodes[0]] : starts[nodes[-1] + 1]]
-        nd = node_of_point[idx]
-        world = np.einsum("pij,pj->pi", poses[nd, :3, :3], points_base[idx]) + poses[nd, :3, 3]
-        # into the section's frame (its x, y and heading; heights stay map heights)
-        c, si = np.cos(frames[s, 2]), np.sin(frames[s, 2])
-        dx, dy = world[:, 0] - frames[s, 0], world[:, 1] - frames[s, 1]
-        local = np.column_stack([c * dx + si * dy, -si * dx + c * dy, world[:, 2]])
-        sections.append(_Section(local, p))
+    members = [np.flatnonzero(section_of_node == s) for s in range(len(reps))]
+    spans = [order[starts[m[0]] : starts[m[-1] + 1]] for m in members]
+    frames_in = planar[reps]
+    current, current_planar = poses, planar
+    edges: list[Edge] = []
+    n_candidates = 0
+    # a section is rigid only as far as the drift is constant across it: a drift that grows
+    # within a section's seconds bends its cloud (the head sees one wall early, the other late)
+    # and biases its links; each round rebuilds the sections from the last round's poses, so
+    # the bend shrinks with the drift that is left
+    for _ in range(max(p.coarse_rounds, 1)):
+        frames = current_planar[reps]
+        sections = [
+            _Section(
+                _local_points(points_base, node_of_point, idx, current, frames[s]),
+                p,
+            )
+            for s, idx in enumerate(spans)
+        ]
         if progress is not None:
-            progress(1)
-    solved, edges, n_candidates = register_sections(sections, frames, walked_nodes[reps], p)
-    # every slice's correction blended between its two representatives
-    k = np.clip(np.searchsorted(reps, np.arange(n), side="right") - 1, 0, max(len(reps) - 2, 0))
-    if len(reps) > 1:
-        t_lo, t_hi = node_times[reps[k]], node_times[reps[k + 1]]
-        alpha = np.clip((node_times - t_lo) / np.maximum(t_hi - t_lo, 1e-9), 0.0, 1.0)
-    else:
-        k, alpha = np.zeros(n, np.int64), np.zeros(n)
-    hi = np.minimum(k + 1, len(reps) - 1)
-    # a slice moved with each representative's correction (applied about that representative)
-    moved_lo = _compose(solved[k], _between(frames[k], planar))
-    moved_hi = _compose(solved[hi], _between(frames[hi], planar))
-    new = np.empty_like(planar)
-    new[:, :2] = (1.0 - alpha)[:, None] * moved_lo[:, :2] + alpha[:, None] * moved_hi[:, :2]
-    dth_lo = np.angle(np.exp(1j * (moved_lo[:, 2] - planar[:, 2])))
-    dth_hi = np.angle(np.exp(1j * (moved_hi[:, 2] - planar[:, 2])))
-    dyaw = (1.0 - alpha) * dth_lo + alpha * dth_hi
-    out = poses.copy()
-    cz, sz = np.cos(dyaw), np.sin(dyaw)
-    Rz = np.zeros((n, 3, 3))
-    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = cz, -sz, sz, cz, 1.0
-    out[:, :3, :3] = np.einsum("nij,njk->nik", Rz, poses[:, :3, :3])
-    out[:, :2, 3] = new[:, :2]
+            progress(len(sections))
+        solved, edges, n_candidates = register_sections(
+            sections, frames, frames_in, walked_nodes[reps], p
+        )
+        current = _apply_corrections(current, current_planar, node_times, reps, frames, solved)
+        current_planar = _planar(current)
+        current_planar[:, 2] = np.unwrap(current_planar[:, 2])
+    out = current
+    solved = current_planar[reps]
+    frames = frames_in
     moved = np.linalg.norm(solved[:, :2] - frames[:, :2], axis=1)
     turned = np.degrees(np.abs(np.angle(np.exp(1j * (solved[:, 2] - frames[:, 2])))))
     links = np.array([[e.a, e.b] for e in edges], np.int64).reshape(-1, 2)

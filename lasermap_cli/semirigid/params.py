@@ -29,7 +29,7 @@ class RefineParams:
     coarse_match_end: float = 0.1  # last association distance
     coarse_min_overlap: float = 0.05  # share of a section's points paired to keep a link
     coarse_neighbours: int = 2  # sections linked along the walk
-    coarse_rounds: int = 2  # register + solve rounds (each from the last solution)
+    coarse_rounds: int = 2  # build sections + register + solve, each round from the last
     coarse_odometry_sigma: float = 0.05  # σ of the input's relative motion, m/√m walked
     coarse_odometry_sigma_deg: float = 0.5  # … of its heading, deg/√m walked
     loop_radius: float = 10.0  # sections this close (horizontally) are candidate links

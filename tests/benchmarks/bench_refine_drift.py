@@ -41,6 +41,13 @@ def main() -> None:
     parser.add_argument("--along", type=float, default=0.5)
     parser.add_argument("--yaw", type=float, default=2.0)
     parser.add_argument("--lateral", type=float, default=0.05)
+    parser.add_argument(
+        "--drift",
+        choices=("independent", "integrated"),
+        default="independent",
+        help="how the error enters (tests/semirigid/conftest.inject_drift): a shift and a "
+        "heading error apart (the rig seems to crab) or in the relative motion (a scan matcher's)",
+    )
     parser.add_argument("--set", action="append", default=[], help="a RefineParams field=value")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
@@ -65,7 +72,12 @@ def main() -> None:
         )
         p = make_problem(survey, seed=seed)
         start = inject_drift(
-            p.planar, seed=seed, along_m=args.along, yaw_deg=args.yaw, lateral_m=args.lateral
+            p.planar,
+            seed=seed,
+            along_m=args.along,
+            yaw_deg=args.yaw,
+            lateral_m=args.lateral,
+            model=args.drift,
         )
         t0 = time.perf_counter()
         result = refine_trajectory(p.points_base, p.times, p.node, p.node_times, start, params)
@@ -83,6 +95,7 @@ def main() -> None:
             "beams": args.beams,
             "rate": args.rate,
             "seed": seed,
+            "drift": args.drift,
             "params": overrides,
             "rms_truth_mm": round(p.surface_rms(p.truth) * 1e3, 2),
             "rms_start_mm": round(p.surface_rms(start) * 1e3, 2),

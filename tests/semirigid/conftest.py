@@ -78,16 +78,47 @@ def inject_drift(
     along_m: float = 0.5,
     yaw_deg: float = 2.0,
     lateral_m: float = 0.05,
+    model: str = "independent",
 ) -> F64:
     """``poses`` (N, 4, 4) with a smooth low-frequency error growing along the walk (issue 21).
 
-    With ``u`` the fraction of the path walked: a shift along the survey's main axis (the
-    principal direction of its positions: a corridor's axis) and a heading error (each pose
-    turned about itself) that grow from 0 to at most ``along_m`` and ``yaw_deg`` (reached near
-    the end: a power ``u^p`` with a seeded ``p`` in [1, 2], a seeded slow wiggle and sign), and a
-    wander across that axis (a seeded random walk smoothed over a tenth of the path) of at most
-    ``lateral_m``. The error is a smooth function of the distance walked in the map frame (no
-    jump where the walk turns). The same ``seed`` gives the same error."""
+    With ``u`` the fraction of the path walked, two errors grow from 0 to at most ``along_m`` and
+    ``yaw_deg`` (reached near the end: a power ``u^p`` with a seeded ``p`` in [1, 2], a seeded
+    slow wiggle and sign), and a wander (a seeded random walk smoothed over a tenth of the path)
+    of at most ``lateral_m`` is added. ``model`` says how they enter:
+
+    - ``"independent"``: a shift along the survey's main axis (the principal direction of its
+      positions: a corridor's axis), each pose turned about itself by the heading error, the
+      wander across that axis. Heading and direction of travel then disagree by up to
+      ``yaw_deg``: the rig seems to crab, and a few seconds of slices placed by it are bent;
+    - ``"integrated"``: as a scan matcher drifts, the error enters the relative motion: each
+      step is turned by the heading error reached there and stretched along itself (the
+      stretch adds up to ``along_m``), so the path bends with the heading and stays locally
+      rigid; the wander is across the direction of travel.
+
+    The error is a smooth function of the distance walked (no jump where the walk turns). The
+    same ``seed`` gives the same error."""
+    if model == "integrated":
+        return _integrated_drift(poses, seed, along_m, yaw_deg, lateral_m)
+    if model != "independent":
+        raise ValueError(f"unknown drift model {model!r}")
+    _, along, yaw, lateral = _drift_profiles(poses, seed, along_m, yaw_deg, lateral_m)
+    xy = poses[:, :2, 3] - poses[:, :2, 3].mean(axis=0)
+    axis = np.linalg.eigh(xy.T @ xy)[1][:, -1]
+    across = np.array([-axis[1], axis[0]])
+    out = poses.copy()
+    out[:, :2, 3] += along[:, None] * axis + lateral[:, None] * across
+    out[:, :3, :3] = np.einsum(
+        "nij,njk->nik", Rotation.from_euler("z", yaw[:, None]).as_matrix(), poses[:, :3, :3]
+    )
+    return out
+
+
+def _drift_profiles(
+    poses: F64, seed: int, along_m: float, yaw_deg: float, lateral_m: float
+) -> tuple[F64, F64, F64, F64]:
+    """The path fraction ``u`` walked at each pose, and the along, heading and lateral errors
+    of `inject_drift` there (seeded)."""
     rng = np.random.default_rng(seed)
     step = np.linalg.norm(np.diff(poses[:, :2, 3], axis=0), axis=1)
     u = np.concatenate([[0.0], np.cumsum(step)]) / max(float(step.sum()), 1e-9)
@@ -101,11 +132,26 @@ def inject_drift(
     walk = gaussian_filter1d(np.cumsum(rng.normal(size=len(u))), 0.1 * len(u), mode="nearest")
     walk -= walk[0]
     lateral = lateral_m * walk / max(float(np.abs(walk).max()), 1e-12)
-    xy = poses[:, :2, 3] - poses[:, :2, 3].mean(axis=0)
-    axis = np.linalg.eigh(xy.T @ xy)[1][:, -1]
-    across = np.array([-axis[1], axis[0]])
+    return u, along, yaw, lateral
+
+
+def _integrated_drift(
+    poses: F64, seed: int, along_m: float, yaw_deg: float, lateral_m: float
+) -> F64:
+    """`inject_drift`'s ``"integrated"`` model."""
+    _, along, yaw, lateral = _drift_profiles(poses, seed, along_m, yaw_deg, lateral_m)
+    steps = np.diff(poses[:, :2, 3], axis=0)
+    length = np.linalg.norm(steps, axis=1)
+    c, s = np.cos(yaw[:-1]), np.sin(yaw[:-1])
+    turned = np.column_stack([c * steps[:, 0] - s * steps[:, 1], s * steps[:, 0] + c * steps[:, 1]])
+    stretch = 1.0 + np.diff(along) / np.maximum(length, 1e-9)
+    xy = poses[0, :2, 3] + np.vstack([np.zeros(2), np.cumsum(turned * stretch[:, None], axis=0)])
+    # across the direction of travel (smoothed over a second of poses, so standing still and
+    # the gait's sway do not swing it)
+    tangent = gaussian_filter1d(np.gradient(xy, axis=0), 25, axis=0, mode="nearest")
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1), 1e-12)[:, None]
     out = poses.copy()
-    out[:, :2, 3] += along[:, None] * axis + lateral[:, None] * across
+    out[:, :2, 3] = xy + lateral[:, None] * np.column_stack([-tangent[:, 1], tangent[:, 0]])
     out[:, :3, :3] = np.einsum(
         "nij,njk->nik", Rotation.from_euler("z", yaw[:, None]).as_matrix(), poses[:, :3, :3]
     )

@@ -8,6 +8,7 @@ from numpy.typing import NDArray
 
 from lasermap_cli.semirigid.coarse import (
     Edge,
+    SectionLinks,
     _between,
     _compose,
     _constrained,
@@ -15,6 +16,7 @@ from lasermap_cli.semirigid.coarse import (
     _register_pair,
     _Section,
     _sigma,
+    _worth_registering,
     candidate_links,
     coarse_register,
     solve_pose_graph,
@@ -127,21 +129,8 @@ def test_register_pair_recovers_a_shift_in_a_room_and_holds_a_corridor() -> None
 def test_coarse_register_removes_a_drift_round_a_room() -> None:
     """A walk round a 12 × 8 m room with pillars, every slice seeing 300 wall points; the input
     drifts by 0.3 m and 1.5° by the end: the coarse step brings the end back."""
-    rng = np.random.default_rng(3)
-    n = 400
-    times = np.linspace(0, 40, n)
+    base, node, times, truth, heading = _room_walk()
     u = times / times[-1]
-    angle = 2 * np.pi * u
-    xy = np.column_stack([6 + 3.5 * np.cos(angle), 4 + 2.5 * np.sin(angle)])
-    heading = angle + np.pi / 2
-    truth = np.repeat(np.eye(4)[None], n, axis=0)
-    truth[:, :2, 3], truth[:, 2, 3] = xy, 1.3
-    c, s = np.cos(heading), np.sin(heading)
-    truth[:, 0, 0], truth[:, 0, 1], truth[:, 1, 0], truth[:, 1, 1] = c, -s, s, c
-    world = _room(rng, n * 300)
-    node = np.repeat(np.arange(n), 300)
-    local = world - truth[node, :3, 3]
-    base = np.einsum("pji,pj->pi", truth[node, :3, :3], local)
     drifted = truth.copy()
     yaw = np.radians(1.5) * u**2
     drifted[:, 0, 3] += 0.3 * u**2
@@ -162,3 +151,53 @@ def test_section_sigma_is_infinite_where_the_links_leave_a_direction_free() -> N
     assert np.isinf(sigma[:2, 0]).all() and np.isfinite(sigma[:2, 1:]).all()
     assert np.isinf(sigma[2]).all()  # unlinked
     np.testing.assert_allclose(sigma[1, 1], 0.01)
+
+
+def _room_walk(n: int = 400) -> tuple[F64, NDArray[np.int64], F64, F64, F64]:
+    """A walk round the room of `_room`, every slice seeing 300 wall points: the points in
+    base_link, their slice, the slice times, the true poses and the true headings."""
+    rng = np.random.default_rng(3)
+    times = np.linspace(0, 40, n)
+    angle = 2 * np.pi * times / times[-1]
+    heading = angle + np.pi / 2
+    truth = np.repeat(np.eye(4)[None], n, axis=0)
+    truth[:, 0, 3], truth[:, 1, 3], truth[:, 2, 3] = (
+        6 + 3.5 * np.cos(angle),
+        4 + 2.5 * np.sin(angle),
+        1.3,
+    )
+    c, s = np.cos(heading), np.sin(heading)
+    truth[:, 0, 0], truth[:, 0, 1], truth[:, 1, 0], truth[:, 1, 1] = c, -s, s, c
+    node = np.repeat(np.arange(n), 300)
+    local = _room(rng, n * 300) - truth[node, :3, 3]
+    base = np.einsum("pji,pj->pi", truth[node, :3, :3], local)
+    return base, node, times, truth, heading
+
+
+def test_rounds_rebuild_the_sections_a_fast_error_bends() -> None:
+    """A heading error that grows 6° over the walk without bending the path (the rig seems to
+    crab) bends every 3 s section by a few centimetres: one round leaves centimetres, a second
+    round, rebuilding the sections from the first one's poses, removes most of the rest."""
+    base, node, times, truth, heading = _room_walk()
+    drifted = truth.copy()
+    turned = heading + np.radians(6.0) * times / times[-1]
+    c, s = np.cos(turned), np.sin(turned)
+    drifted[:, 0, 0], drifted[:, 0, 1], drifted[:, 1, 0], drifted[:, 1, 1] = c, -s, s, c
+
+    def error(rounds: int) -> float:
+        params = RefineParams(coarse=True, coarse_rounds=rounds)
+        poses = coarse_register(base, node, times, drifted, params).poses
+        return float(np.linalg.norm(poses[:, :2, 3] - truth[:, :2, 3], axis=1).max())
+
+    one, two = error(1), error(2)
+    assert two < 0.5 * one and two < 0.015
+
+
+def test_overlap_test_registers_only_sections_that_can_pair() -> None:
+    rng = np.random.default_rng(5)
+    params = RefineParams(coarse=True)
+    room = _Section(_room(rng, 20_000), params)
+    frames = np.array([[0.0, 0.0, 0.0], [0.3, 0.2, 0.05], [40.0, 0.0, 0.0]])
+    cand = SectionLinks(np.array([0, 0]), np.array([1, 2]), np.array([False, True]))
+    keep = _worth_registering([room, room, room], frames, cand, params)
+    assert keep.tolist() == [True, False]  # the same room 40 m away cannot pair
