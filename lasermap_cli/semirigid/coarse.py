@@ -641,17 +641,14 @@ def coarse_register(
     current, current_planar = poses, planar
     edges: list[Edge] = []
     n_candidates = 0
-    # a section is rigid only as far as the drift is constant across it: a drift that grows
-    # within a section's seconds bends its cloud (the head sees one wall early, the other late)
-    # and biases its links; each round rebuilds the sections from the last round's poses, so
-    # the bend shrinks with the drift that is left
+    # a section is rigid only as far as the input's error is constant across it: an error that
+    # changes within a section's seconds (a heading error that does not bend the path, most)
+    # bends its cloud and biases its links; each round rebuilds the sections from the last
+    # round's poses, so the bend shrinks with the error that is left
     for _ in range(max(p.coarse_rounds, 1)):
         frames = current_planar[reps]
         sections = [
-            _Section(
-                _local_points(points_base, node_of_point, idx, current, frames[s]),
-                p,
-            )
+            _Section(_local_points(points_base, node_of_point, idx, current, frames[s]), p)
             for s, idx in enumerate(spans)
         ]
         if progress is not None:
@@ -662,14 +659,12 @@ def coarse_register(
         current = _apply_corrections(current, current_planar, node_times, reps, frames, solved)
         current_planar = _planar(current)
         current_planar[:, 2] = np.unwrap(current_planar[:, 2])
-    out = current
     solved = current_planar[reps]
-    frames = frames_in
-    moved = np.linalg.norm(solved[:, :2] - frames[:, :2], axis=1)
-    turned = np.degrees(np.abs(np.angle(np.exp(1j * (solved[:, 2] - frames[:, 2])))))
+    moved = np.linalg.norm(solved[:, :2] - frames_in[:, :2], axis=1)
+    turned = np.degrees(np.abs(np.angle(np.exp(1j * (solved[:, 2] - frames_in[:, 2])))))
     links = np.array([[e.a, e.b] for e in edges], np.int64).reshape(-1, 2)
     result = CoarseResult(
-        poses=out,
+        poses=current,
         times=node_times[reps],
         moved_m=moved,
         turned_deg=turned,
