@@ -17,8 +17,9 @@ min_separation: 1.5      # pairs only between points recorded this far apart, s:
 # preset, seed 1, 0.5 m / 2° / 5 cm drift in the relative motion: 6-DoF ATE 88.6 → 18.7 mm,
 # cloud RMS 45.9 → 8.8 mm against 5.3 mm with the truth) but costs a good one (the same seed
 # without drift: 6.5 → 12.7 mm, 6.2 → 7.9 mm): the step's own error is about 2 cm (19-35 mm
-# ATE after it from inputs at 6.5-99 mm, even from the semi-rigid step's sharp result), cause
-# not found yet — tests/benchmarks/results/refine_drift.json
+# ATE after it from inputs at 6.5-99 mm). From the true trajectory its links are right to
+# 2-4 mm and 0.1°, yet the pose graph puts the sections 4 cm (rms) off: the point-to-plane
+# information overstates what the links know — tests/benchmarks/results/refine_drift.json
 coarse: false
 coarse_section_s: 3.0    # a section every this many seconds (one sweep of the scanner's head)
 coarse_voxel: 0.1        # finest voxel of the section clouds, m
