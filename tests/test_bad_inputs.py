@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from lasermap_cli.io.ordering import StampOrder, in_stamp_order
+from tests.cli_runner import run_captured
 from tests.io.logs_factory import Entry, laserscan, write_log
 from tests.slam2d.walls import loop_path, make_scans, room_walls
 
@@ -18,15 +19,8 @@ SCAN = "sensor_msgs/msg/LaserScan"
 
 
 def _main(argv: list[str], capsys: Any) -> tuple[int, str]:
-    from lasermap_cli.cli import main
-
-    try:
-        main(argv)
-    except SystemExit as exit_:
-        code = int(exit_.code or 0)
-    else:
-        code = 0
-    return code, capsys.readouterr().err
+    code, _, err = run_captured(argv, capsys)
+    return code, err
 
 
 def _errors(err: str) -> list[str]:

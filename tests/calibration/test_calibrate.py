@@ -23,6 +23,7 @@ from lasermap_cli.calibration import (
 from lasermap_cli.calibration.calibrate import CalibrationParams, _Objective, map_points
 from lasermap_cli.errors import StageError
 from lasermap_cli.unwind import Gating, gate_mask
+from tests.cli_runner import exit_code
 
 ROTATION_TOL_DEG = 0.1
 TRANSLATION_TOL_M = 0.005
@@ -169,16 +170,6 @@ def test_parameter_errors_are_one_line(problem: Any) -> None:
     assert T[0, 3] == 1.0 and shift == 0.01
 
 
-def _main(argv: list[str]) -> int:
-    from lasermap_cli.cli import main
-
-    try:
-        main(argv)
-    except SystemExit as exit_:
-        return int(exit_.code or 0)
-    return 0
-
-
 def test_calibrate_command_writes_rig_report_and_figure(
     survey: Any, tmp_path: Path, capsys: Any
 ) -> None:
@@ -191,7 +182,7 @@ def test_calibrate_command_writes_rig_report_and_figure(
     quick.write_text("sigmas: [0.2, 0.05]\nmax_queries: 3000\npool_points: 150000\n")
     out = tmp_path / "out" / "rig.yaml"
     argv = ["calibrate", str(log), "-t", str(traj), "-o", str(out), "--config", str(quick)]
-    assert _main([*argv, "--params", "roll,pitch,yaw"]) == 0
+    assert exit_code([*argv, "--params", "roll,pitch,yaw"]) == 0
     assert "evaluations" in capsys.readouterr().out
     rig = read_rig(out)
     assert set(rig.sensors) == {"profiler", "scanner"}
@@ -203,7 +194,7 @@ def test_calibrate_command_writes_rig_report_and_figure(
     assert report["optimised"] == ["roll", "pitch", "yaw"]
     assert report["evaluations"] > 0 and report["stages"][0]["entropy"]
     assert (out.parent / "calibrate.png").stat().st_size > 10_000
-    assert _main([*argv, "--params", "x,shear"]) != 0
+    assert exit_code([*argv, "--params", "x,shear"]) != 0
     assert "unknown parameter(s) shear" in capsys.readouterr().err
 
 
@@ -250,7 +241,7 @@ def test_actuated_lidar_log_calibrates_and_unwinds_through_the_commands(
     rig_out = tmp_path / "out" / "rig.yaml"
     # no --rig: the prior comes from /tf_static, the motor frame from /tf and /joint_states
     argv = ["calibrate", str(log), "-t", str(traj), "-o", str(rig_out), "--config", str(quick)]
-    assert _main(argv) == 0, capsys.readouterr().err
+    assert exit_code(argv) == 0, capsys.readouterr().err
     mount = read_rig(rig_out).sensor("actuated")
     T_true = survey.gt_rig.sensor("actuated").T_base_sensor
     T = mount.T_base_sensor
@@ -262,7 +253,7 @@ def test_actuated_lidar_log_calibrates_and_unwinds_through_the_commands(
     write_rig(fixed, read_rig(rig_out).with_sensor("actuated", mount.with_matrix(T)))
     cloud_path = tmp_path / "out" / "cloud.ply"
     argv = ["unwind", str(log), "-t", str(traj), "--rig", str(fixed), "-o", str(cloud_path)]
-    assert _main(argv) == 0, capsys.readouterr().err
+    assert exit_code(argv) == 0, capsys.readouterr().err
     cloud = read_cloud(cloud_path)
     xyz = cloud.xyz[np.random.default_rng(0).choice(len(cloud), 60000, replace=False)]
     verts, tris = survey.scene.mesh()

@@ -8,23 +8,13 @@ import numpy as np
 import pytest
 import yaml
 
-from lasermap_cli.cli import main
 from lasermap_cli.cloud import Cloud
 from lasermap_cli.config.base import load_config
 from lasermap_cli.config.export import ExportConfig
 from lasermap_cli.io.clouds import read_cloud, write_cloud
+from tests.cli_runner import run_captured
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    try:
-        main(args)
-        code = 0
-    except SystemExit as exit_:
-        code = int(exit_.code or 0)
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 @pytest.fixture()
@@ -50,7 +40,7 @@ def test_config_file_matches_model_defaults() -> None:
 
 
 def test_default_output_and_filters(cloud_file: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = run_cli(
+    code, out, _ = run_captured(
         [
             "-q",
             "export-map",
@@ -76,14 +66,14 @@ def test_default_output_and_filters(cloud_file: Path, capsys: pytest.CaptureFixt
 
 
 def test_same_format_gets_a_new_name(cloud_file: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    code, _out, _ = run_cli(["-q", "export-map", str(cloud_file)], capsys)
+    code, _out, _ = run_captured(["-q", "export-map", str(cloud_file)], capsys)
     assert code == 0 and (cloud_file.parent / "in_export.laz").is_file()
 
 
 def test_outliers_and_format_from_output(
     cloud_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    code, _out, _ = run_cli(
+    code, _out, _ = run_captured(
         ["-q", "export-map", str(cloud_file), "-o", str(tmp_path / "o.e57"), "--remove-outliers"],
         capsys,
     )
@@ -112,7 +102,7 @@ def test_one_line_errors(
     code: int,
 ) -> None:
     args = [a.replace("OUT", str(tmp_path)) for a in args]
-    got, _out, err = run_cli(["export-map", str(cloud_file), *args], capsys)
+    got, _out, err = run_captured(["export-map", str(cloud_file), *args], capsys)
     assert got == code, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("lasermap: error: "), err
@@ -127,7 +117,7 @@ def test_empty_and_nan_clouds(tmp_path: Path, capsys: pytest.CaptureFixture[str]
         b"ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty double x\n"
         b"property double y\nproperty double z\nend_header\n"
     )
-    code, _, err = run_cli(["export-map", str(empty), "--format", "laz"], capsys)
+    code, _, err = run_captured(["export-map", str(empty), "--format", "laz"], capsys)
     assert code == 6 and "holds no points: nothing to export" in err and len(err.splitlines()) == 1
     nan = tmp_path / "nan.ply"
     data = np.array([[0, 0, 0], [1, np.nan, 1], [2, 2, 2]], "<f8")
@@ -135,18 +125,18 @@ def test_empty_and_nan_clouds(tmp_path: Path, capsys: pytest.CaptureFixture[str]
         b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty double x\n"
         b"property double y\nproperty double z\nend_header\n" + data.tobytes()
     )
-    code, _, err = run_cli(["export-map", str(nan), "--format", "laz"], capsys)
+    code, _, err = run_captured(["export-map", str(nan), "--format", "laz"], capsys)
     assert code == 6 and "1 point(s) with NaN" in err and len(err.splitlines()) == 1
 
 
 def test_missing_input_and_unwritable_output(
     cloud_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    code, _, err = run_cli(["export-map", str(tmp_path / "none.laz")], capsys)
+    code, _, err = run_captured(["export-map", str(tmp_path / "none.laz")], capsys)
     assert code == 4 and "no such survey folder or cloud file" in err
     blocker = tmp_path / "blocker"
     blocker.write_text("x")
-    code, _, err = run_cli(
+    code, _, err = run_captured(
         ["export-map", str(cloud_file), "-o", str(blocker / "x" / "c.ply")], capsys
     )
     assert (
@@ -154,7 +144,7 @@ def test_missing_input_and_unwritable_output(
     )
     folder = tmp_path / "empty_survey"
     folder.mkdir()
-    code, _, err = run_cli(["export-map", str(folder)], capsys)
+    code, _, err = run_captured(["export-map", str(folder)], capsys)
     assert code == 4 and "holds no cloud (cloud.laz or cloud_unwound.laz)" in err
 
 
@@ -165,9 +155,9 @@ def test_failed_export_never_truncates_existing_output(
     target.write_bytes(b"the previous export")
     bad = tmp_path / "bad.laz"
     bad.write_bytes(b"LASF broken")
-    code, _, err = run_cli(["export-map", str(bad), "-o", str(target)], capsys)
+    code, _, err = run_captured(["export-map", str(bad), "-o", str(target)], capsys)
     assert code == 4 and "not a readable LAZ cloud" in err
-    code, _, err = run_cli(
+    code, _, err = run_captured(
         ["export-map", str(cloud_file), "-o", str(target), "--crop", "50,50,50,60,60,60"], capsys
     )
     assert code == 6
@@ -176,7 +166,7 @@ def test_failed_export_never_truncates_existing_output(
 
 
 def test_help_explains(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = run_cli(["export-map", "--help"], capsys)
+    code, out, _ = run_captured(["export-map", "--help"], capsys)
     assert code == 0 and "lasermap export-map survey_out" in out and "--dynamic-removal" in out
-    code, out, _ = run_cli(["compare-maps", "--help"], capsys)
+    code, out, _ = run_captured(["compare-maps", "--help"], capsys)
     assert code == 0 and "Δ" in out

@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lasermap_cli.cli import main
 from lasermap_cli.cloud import Cloud
 from lasermap_cli.io.clouds import read_cloud, write_cloud
 from lasermap_cli.io.grids import OccupancyGrid, read_map_server, write_map_server
@@ -18,16 +17,9 @@ from lasermap_cli.io.trajectories import write_tum
 from lasermap_cli.maps.compare import compare_grids
 from lasermap_cli.maps.occupancy import profiler_occupancy
 from lasermap_cli.simulate import SimulatedSurvey, preset_config, simulate_survey, write_survey
+from tests.cli_runner import exit_code
 
 pytestmark = pytest.mark.slow
-
-
-def run_cli(args: list[str]) -> int:
-    try:
-        main(args)
-    except SystemExit as exit_:
-        return int(exit_.code or 0)
-    return 0
 
 
 @pytest.fixture(scope="module")
@@ -96,17 +88,17 @@ def test_profiler_occupancy_matches_ground_truth(
     assert result.delta_percent <= 3.0, result
     # the command gives the same figures from the files
     ours = write_map_server(tmp_path / "ours.yaml", grid)
-    assert run_cli(["compare-maps", str(ours), str(gt_dir / "gt_occupancy.yaml"), "--json"]) == 0
+    assert exit_code(["compare-maps", str(ours), str(gt_dir / "gt_occupancy.yaml"), "--json"]) == 0
 
 
 def test_compare_maps_cli_json(
     survey: SimulatedSurvey, gt_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     gt_yaml = gt_dir / "gt_occupancy.yaml"
-    assert run_cli(["compare-maps", str(gt_yaml), str(gt_yaml), "--json"]) == 0
+    assert exit_code(["compare-maps", str(gt_yaml), str(gt_yaml), "--json"]) == 0
     figures = json.loads(capsys.readouterr().out)
     assert figures["delta_percent"] == 0.0 and figures["iou_occupied"] == 1.0
-    assert run_cli(["compare-maps", str(gt_yaml), str(gt_yaml)]) == 0
+    assert exit_code(["compare-maps", str(gt_yaml), str(gt_yaml)]) == 0
     assert "occupied IoU = 1.0000" in capsys.readouterr().out
 
 
@@ -117,7 +109,7 @@ def test_export_survey_folder(
 
     args = ["-q", "export-map", str(survey_out), "--format", "ply", "--occupancy"]
     args += ["--dynamic-removal", "--trajectory-format", "kitti"]
-    assert run_cli(args) == 0
+    assert exit_code(args) == 0
     out = capsys.readouterr().out
     assert "dynamic points removed" in out
     report = json.loads((survey_out / "report.json").read_text())["export"]
@@ -159,7 +151,7 @@ def test_export_survey_folder_pcd_and_tum(
     from evo.tools import file_interface
 
     args = ["-q", "export-map", str(survey_out), "-o", str(survey_out / "m.pcd")]
-    assert run_cli([*args, "--trajectory-format", "tum", "--fields", "intensity,time"]) == 0
+    assert exit_code([*args, "--trajectory-format", "tum", "--fields", "intensity,time"]) == 0
     tum = file_interface.read_tum_trajectory_file(str(survey_out / "trajectory_export.tum"))
     assert np.allclose(tum.timestamps, survey.gt_trajectory.times, atol=1e-6)
     pcd = o3d.t.io.read_point_cloud(str(survey_out / "m.pcd"))

@@ -8,8 +8,8 @@ import laspy
 import numpy as np
 import pytest
 
-from lasermap_cli.cli import main
 from lasermap_cli.io.clouds import read_cloud, read_cloud_fields
+from tests.cli_runner import exit_code
 
 REAL_FILES = ["autzen_trim.laz", "simple.las", "fullwave.laz", "vegetation_1_3.las"]
 
@@ -23,21 +23,13 @@ def laspy_data() -> Path:
     return folder
 
 
-def run_cli(args: list[str]) -> int:
-    try:
-        main(args)
-    except SystemExit as exit_:
-        return int(exit_.code or 0)
-    return 0
-
-
 @pytest.mark.parametrize("name", REAL_FILES)
 @pytest.mark.parametrize("fmt", ["ply", "pcd", "e57", "laz"])
 def test_real_file_converts_and_back(laspy_data: Path, tmp_path: Path, name: str, fmt: str) -> None:
     src = laspy_data / name
     las = laspy.read(src)
     out = tmp_path / f"{Path(name).stem}.{fmt}"
-    assert run_cli(["-q", "export-map", str(src), "--format", fmt, "-o", str(out)]) == 0
+    assert exit_code(["-q", "export-map", str(src), "--format", fmt, "-o", str(out)]) == 0
     back, extras = read_cloud_fields(out)
     xyz = np.column_stack([las.x, las.y, las.z])
     scale = float(np.max(las.header.scales))
@@ -56,9 +48,9 @@ def test_real_file_converts_and_back(laspy_data: Path, tmp_path: Path, name: str
 def test_real_file_back_to_las_keeps_header_facts(laspy_data: Path, tmp_path: Path) -> None:
     src = laspy_data / "fullwave.laz"  # LAS 1.4 point format 10
     ply = tmp_path / "f.ply"
-    assert run_cli(["-q", "export-map", str(src), "-o", str(ply)]) == 0
+    assert exit_code(["-q", "export-map", str(src), "-o", str(ply)]) == 0
     out = tmp_path / "f.las"
-    assert run_cli(["-q", "export-map", str(ply), "-o", str(out)]) == 0
+    assert exit_code(["-q", "export-map", str(ply), "-o", str(out)]) == 0
     original, again = laspy.read(src), laspy.read(out)
     assert again.header.point_format.id == 7  # 6 + RGB carried from the source
     assert np.array_equal(np.asarray(again.gps_time), np.asarray(original.gps_time))

@@ -10,20 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from lasermap_cli.cli import main
 from lasermap_cli.io.trajectories import read_tum
+from tests.cli_runner import run_captured
 from tests.localize.scenes import SecondWalk, planar_errors, rms, start_pose
-
-
-def run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    try:
-        main(argv)
-    except SystemExit as exit_:
-        code = int(exit_.code or 0)
-    else:
-        code = 0
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 def localize_args(walk: SecondWalk, map_file: Path, out: Path, *extra: str) -> list[str]:
@@ -65,7 +54,7 @@ def test_tracking_from_the_true_start(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     args = localize_args(walk, map_file, tmp_path, "--init", init_option(walk), "--model", model)
-    code, out, err = run(args, capsys)
+    code, out, err = run_captured(args, capsys)
     assert code == 0, err
     assert "trajectory_localized.tum" in out
     estimate = read_tum(tmp_path / "trajectory_localized.tum")
@@ -84,7 +73,7 @@ def test_global_start_converges_with_the_2d_model(
     walk: SecondWalk, map_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     args = localize_args(walk, map_file, tmp_path, "--global", "--model", "2d")
-    code, _, err = run(args, capsys)
+    code, _, err = run_captured(args, capsys)
     assert code == 0, err
     estimate = read_tum(tmp_path / "trajectory_localized.tum")
     xy, _ = planar_errors(estimate, walk.survey.gt_trajectory)
@@ -114,7 +103,7 @@ def test_bad_options(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     out = tmp_path / "out"
-    got, _, err = run(localize_args(walk, map_file, out, *extra), capsys)
+    got, _, err = run_captured(localize_args(walk, map_file, out, *extra), capsys)
     assert got == code and message in err and len(err.strip().splitlines()) == 1, err
     assert not (out / "trajectory_localized.tum").exists()
 
@@ -123,7 +112,7 @@ def test_a_folder_without_a_surfel_map(
     walk: SecondWalk, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "out"
-    got, _, err = run(localize_args(walk, tmp_path, out, "--init", "0,0,0"), capsys)
+    got, _, err = run_captured(localize_args(walk, tmp_path, out, "--init", "0,0,0"), capsys)
     assert got == 4 and "no surfel map" in err and "surfel-map" in err, err
     assert not out.exists()
 
@@ -133,7 +122,9 @@ def test_a_broken_surfel_map(
 ) -> None:
     broken = tmp_path / "surfels.ply"
     broken.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 9\n")
-    got, _, err = run(localize_args(walk, broken, tmp_path / "out", "--init", "0,0,0"), capsys)
+    got, _, err = run_captured(
+        localize_args(walk, broken, tmp_path / "out", "--init", "0,0,0"), capsys
+    )
     assert got == 4 and len(err.strip().splitlines()) == 1, err
 
 
@@ -152,5 +143,5 @@ def test_a_log_that_is_not_one(
         "-o",
         str(tmp_path / "o"),
     ]
-    got, _, err = run(args, capsys)
+    got, _, err = run_captured(args, capsys)
     assert got == 2 and len(err.strip().splitlines()) == 1, err

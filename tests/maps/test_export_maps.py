@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from lasermap_cli.cli import main
 from lasermap_cli.cloud import Cloud
 from lasermap_cli.geometry.trajectory import Trajectory
 from lasermap_cli.io.clouds import write_cloud
@@ -18,16 +17,9 @@ from lasermap_cli.io.height_grids import read_height_grid
 from lasermap_cli.io.trajectories import write_tum
 from lasermap_cli.io.voxels import read_voxels_npz
 from lasermap_cli.maps.occupancy3d import FREE, OCCUPIED, UNKNOWN
+from tests.cli_runner import exit_code
 
 from .test_occupancy3d import SENSOR, room, scan
-
-
-def run_cli(args: list[str]) -> int:
-    try:
-        main(args)
-    except SystemExit as exit_:
-        return int(exit_.code or 0)
-    return 0
 
 
 @pytest.fixture()
@@ -48,7 +40,7 @@ def test_writes_the_3d_grid_and_the_floor_and_ceiling(
     survey: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     args = ["-q", "export-map", str(survey), "--occupancy3d", "--floor-ceiling", "--voxel3d", "0.1"]
-    assert run_cli(args) == 0
+    assert exit_code(args) == 0
     out = capsys.readouterr().out
     assert "wrote 3D occupancy" in out and "wrote floor and ceiling grids" in out
     for name in ("occupancy3d.bt", "occupancy3d.npz", "occupancy3d_occupied.ply"):
@@ -99,7 +91,7 @@ def test_no_trajectory_is_one_input_error(survey: Path) -> None:
 def test_format_octomap_writes_only_the_3d_grid(
     survey: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert run_cli(["-q", "export-map", str(survey), "--format", "octomap"]) == 0
+    assert exit_code(["-q", "export-map", str(survey), "--format", "octomap"]) == 0
     out = capsys.readouterr().out
     assert out.startswith("wrote 3D occupancy") and "points to" not in out
     assert (survey / "occupancy3d.bt").is_file() and not list(survey.glob("map.*"))

@@ -7,16 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from lasermap_cli.cli import main
 from lasermap_cli.simulate import preset_config, simulate_survey
-
-
-def _run(args: list[str]) -> int:
-    try:
-        main(args)
-    except SystemExit as stop:
-        return int(stop.code or 0)
-    return 0
+from tests.cli_runner import exit_code as run_lasermap
 
 
 def test_tilt_and_clock_offset_are_in_the_true_rig_and_the_stamps() -> None:
@@ -49,7 +41,9 @@ def test_bad_rig_options_are_one_line(
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    code = _run(["simulate", "-o", str(tmp_path / "out"), "--preset", "tiny", option, value])
+    code = run_lasermap(
+        ["simulate", "-o", str(tmp_path / "out"), "--preset", "tiny", option, value]
+    )
     err = capsys.readouterr().err.strip()
     assert code == exit_code and message in err and len(err.splitlines()) == 1, err
     assert not (tmp_path / "out").exists()

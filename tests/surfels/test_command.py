@@ -8,25 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lasermap_cli.cli import main
 from lasermap_cli.cloud import Cloud
 from lasermap_cli.io.clouds import read_cloud, write_cloud
 from lasermap_cli.io.grids import read_map_server
 from lasermap_cli.io.surfels import read_surfels
 from lasermap_cli.io.trajectories import write_tum
 from lasermap_cli.surfels import SurfelMap, build_surfel_map
+from tests.cli_runner import run_captured
 from tests.surfels.synthetic import SyntheticSurvey
-
-
-def run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    try:
-        main(argv)
-    except SystemExit as exit_:
-        code = int(exit_.code or 0)
-    else:
-        code = 0
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +40,7 @@ def test_survey_folder(
     room_surfels: SurfelMap,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    code, out, err = run(
+    code, out, err = run_captured(
         ["-q", "surfel-map", str(survey_dir), "--nav-map", str(survey_dir / "nav")], capsys
     )
     assert code == 0, err
@@ -75,7 +64,7 @@ def test_cloud_file_with_trajectory_and_voxel(
 ) -> None:
     out = tmp_path / "s.ply"
     args = ["surfel-map", str(survey_dir / "cloud.laz"), "-o", str(out), "--voxel", "0.2"]
-    code, _, err = run([*args, "-t", str(survey_dir / "trajectory.tum")], capsys)
+    code, _, err = run_captured([*args, "-t", str(survey_dir / "trajectory.tum")], capsys)
     assert code == 0, err
     assert read_surfels(out).voxel_size == 0.2
 
@@ -101,7 +90,7 @@ def test_bad_inputs(survey_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixt
         (["surfel-map", str(survey_dir), "--voxel", "0"], 2, "--voxel"),
     ]
     for argv, code, message in cases:
-        got, _, err = run(argv, capsys)
+        got, _, err = run_captured(argv, capsys)
         assert got == code, (argv, err)
         assert message in _single_error(err), (argv, err)
     assert not list(tmp_path.glob("*.ply"))
@@ -116,15 +105,15 @@ def test_empty_cloud_and_foreign_times(
         b"property double x\nproperty double y\nproperty double z\nend_header\n"
     )
     traj = str(survey_dir / "trajectory.tum")
-    code, _, err = run(["surfel-map", str(empty), "-t", traj], capsys)
+    code, _, err = run_captured(["surfel-map", str(empty), "-t", traj], capsys)
     assert code == 4 and "holds no points" in _single_error(err)
     other = tmp_path / "other.laz"  # times of another day: the trajectory does not fit
     write_cloud(other, Cloud(room.points[:1000], room.time[:1000] + 86_400.0, *_zeros(1000)))
-    code, _, err = run(["surfel-map", str(other), "-t", traj], capsys)
+    code, _, err = run_captured(["surfel-map", str(other), "-t", traj], capsys)
     assert code == 4 and "outside the trajectory" in _single_error(err)
     broken = tmp_path / "broken.laz"
     broken.write_bytes(b"LASF" + bytes(300))
-    code, _, err = run(["surfel-map", str(broken), "-t", traj], capsys)
+    code, _, err = run_captured(["surfel-map", str(broken), "-t", traj], capsys)
     assert code == 4 and "not a readable LAZ cloud" in _single_error(err)
     assert not list(tmp_path.glob("*surfels*"))
 

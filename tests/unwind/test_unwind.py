@@ -24,6 +24,7 @@ from lasermap_cli.unwind import (
     unwind_points,
     unwind_slices,
 )
+from tests.cli_runner import exit_code
 
 T0 = 1_700_000_000.0
 
@@ -213,16 +214,6 @@ def test_actuated_lidar_unwinds_onto_the_scene() -> None:
     assert float(np.sqrt(np.mean(d[inliers] ** 2))) < 1.5 * survey.config.actuated_noise
 
 
-def _main(argv: list[str]) -> int:
-    from lasermap_cli.cli import main
-
-    try:
-        main(argv)
-    except SystemExit as exit_:
-        return int(exit_.code or 0)
-    return 0
-
-
 def test_unwind_command_writes_the_cloud_and_report(tiny: Any, tmp_path: Path, capsys: Any) -> None:
     from lasermap_cli.io.clouds import read_cloud
     from lasermap_cli.io.rig import write_rig
@@ -233,7 +224,7 @@ def test_unwind_command_writes_the_cloud_and_report(tiny: Any, tmp_path: Path, c
     traj = tmp_path / "survey" / "gt_trajectory.tum"
     rig = write_rig(tmp_path / "gt_rig.yaml", tiny.gt_rig)
     out = tmp_path / "out" / "cloud_unwound.laz"
-    assert _main(["unwind", str(log), "-t", str(traj), "--rig", str(rig), "-o", str(out)]) == 0
+    assert exit_code(["unwind", str(log), "-t", str(traj), "--rig", str(rig), "-o", str(out)]) == 0
     assert "points/s" in capsys.readouterr().out
     cloud = read_cloud(out)
     report = json.loads((out.parent / "report.json").read_text())["unwind"]
@@ -246,11 +237,11 @@ def test_unwind_command_writes_the_cloud_and_report(tiny: Any, tmp_path: Path, c
     shifted = tmp_path / "late.tum"
     late = tiny.gt_trajectory
     write_tum(shifted, Trajectory(late.times + 1000.0, late.rotations, late.translations))
-    code = _main(["unwind", str(log), "-t", str(shifted), "-o", str(tmp_path / "x.laz")])
+    code = exit_code(["unwind", str(log), "-t", str(shifted), "-o", str(tmp_path / "x.laz")])
     assert code != 0
     assert "within the trajectory's time span" in capsys.readouterr().err
     assert not (tmp_path / "x.laz").exists()
-    assert _main(["unwind", str(log), "-t", str(traj), "-o", str(tmp_path / "x.xyz")]) != 0
+    assert exit_code(["unwind", str(log), "-t", str(traj), "-o", str(tmp_path / "x.xyz")]) != 0
     assert "unknown cloud format" in capsys.readouterr().err
 
 
