@@ -59,7 +59,9 @@ search_doubt_inliers: false # true: after a doubted match (it passed the check, 
                           # corridor, a pose slid sideways or along the axis wins that way)
 restart_after_s: 2.0      # after this long without a match the track is lost: map anew from the
                           # held pose in a fresh submap, tied to the old ones by an edge that
-                          # knows nothing (a loop closure places it); its scans stay unmatched
+                          # knows nothing (a loop closure places it); its scans stay unmatched.
+                          # Until a loop ties the new stretch to the old map, its loops are
+                          # verified from every heading that edge allows (5° apart)
 
 # --- ICP refinement (point-to-line, normals from the model scan)
 icp_iterations: 20       # maximum iterations

@@ -15,7 +15,14 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-__all__ = ["LoopMatch", "PointMap", "match_submaps", "point_map", "voxel_downsample"]
+__all__ = [
+    "LoopMatch",
+    "PointMap",
+    "match_submaps",
+    "match_submaps_any_heading",
+    "point_map",
+    "voxel_downsample",
+]
 
 F64 = NDArray[np.float64]
 
@@ -166,3 +173,62 @@ def match_submaps(
     S = np.diag([1.0, 1.0, 1.0 / radius])
     ok = ratio >= min_inlier_ratio and n_in >= min_inliers and eig >= min_eigen
     return LoopMatch(pose, ratio, n_in, rms, eig, ok, S @ M @ S)
+
+
+def match_submaps_any_heading(
+    old: PointMap,
+    new_points: F64,
+    guess: F64,
+    half_range: float,
+    *,
+    step: float = math.radians(5.0),
+    keep: int = 3,
+    inlier_distance: float = 0.1,
+    min_inlier_ratio: float = 0.7,
+    min_inliers: int = 100,
+) -> LoopMatch:
+    """`match_submaps` when the heading of ``guess`` is known only to ±``half_range`` (rad): a
+    coarse registration (every 4th point, the two widest gates) from every heading ``step``
+    apart (about the registration's basin), scored by the points it brings within the inlier
+    distance; the best ``keep`` are verified in full and the accepted one with the most
+    inliers is returned (else the best rejected one); with ``half_range`` 0 it is
+    `match_submaps` itself. The submap begun after a lost track has an unknown heading: from
+    the held one, its loops fall outside the basin."""
+    half = min(math.pi, max(0.0, half_range))
+    if half == 0.0:
+        return match_submaps(
+            old,
+            new_points,
+            guess,
+            inlier_distance=inlier_distance,
+            min_inlier_ratio=min_inlier_ratio,
+            min_inliers=min_inliers,
+        )
+    n = math.ceil(half / step)
+    offsets = [0.0] + [d for i in range(1, n + 1) for d in (i * half / n, -i * half / n)]
+    if n and half >= math.pi:
+        offsets.pop()  # −π is +π
+    if len(old.points) < 10 or len(new_points) < 10:
+        return match_submaps(old, new_points, guess)
+    coarse = new_points[::4] if len(new_points) >= 200 else new_points
+    scored: list[tuple[int, F64]] = []
+    for d in offsets:
+        start = guess + np.array([0.0, 0.0, d])
+        pose, q = _icp(old, coarse, start, (1.0, 0.5), coarse_stride=1)
+        dist, _ = old.tree.query(q, distance_upper_bound=inlier_distance)
+        scored.append((int(np.isfinite(dist).sum()), pose))
+    scored.sort(key=lambda t: -t[0])
+    best: LoopMatch | None = None
+    for _, pose in scored[:keep]:
+        match = match_submaps(
+            old,
+            new_points,
+            pose,
+            inlier_distance=inlier_distance,
+            min_inlier_ratio=min_inlier_ratio,
+            min_inliers=min_inliers,
+        )
+        if best is None or (match.accepted, match.inliers) > (best.accepted, best.inliers):
+            best = match
+    assert best is not None
+    return best

@@ -18,7 +18,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from lasermap_cli.slam2d.loopclosure import PointMap, match_submaps, point_map, voxel_downsample
+from lasermap_cli.slam2d.loopclosure import (
+    PointMap,
+    match_submaps_any_heading,
+    point_map,
+    voxel_downsample,
+)
 from lasermap_cli.slam2d.params import Slam2dParams
 from lasermap_cli.slam2d.posegraph import Edge, compose_pose, optimise_pose_graph, relative_pose
 from lasermap_cli.slam2d.result import LoopClosure
@@ -78,6 +83,9 @@ class SubmapGraph:
         self.loops: list[LoopClosure] = []
         self.corrected: list[F64] = []  # map-frame pose of every finished submap
         self.candidates = 0
+        # (first submap, restart σ in m and rad) of the last stretch begun after the track was
+        # lost, while no loop has tied it to the submaps before it; None: tied (or none lost)
+        self.floating: tuple[int, tuple[float, float]] | None = None
         self.info_odo = _information(p.odometry_sigma_xy, p.odometry_sigma_yaw_deg)
         self.info_loop = _information(p.loop_sigma_xy, p.loop_sigma_yaw_deg)
 
@@ -108,6 +116,7 @@ class SubmapGraph:
             self.finish_all(travelled)
             self.active.append(self._new(k, pose))
             self.active[-1].restart = restart
+            self.floating = (self.active[-1].index, restart)  # the stretch being tracked now
         elif not self.active or (k - self.active[-1].first_scan) >= p.submap_scans:
             self.active.append(self._new(k, pose))
         if len(self.active) > 2:
@@ -193,10 +202,14 @@ class SubmapGraph:
                 continue
             self.candidates += 1
             guess = relative_pose(self.corrected[old.index], me)
-            match = match_submaps(
+            # across the restart edge of a lost stretch that no loop has tied to the map again,
+            # the heading is known only to that edge's σ (0: known, the plain registration)
+            lost = self.floating is not None and old.index < self.floating[0]
+            match = match_submaps_any_heading(
                 old.cloud,
                 sm.cloud.points,
                 guess,
+                self.floating[1][1] if lost and self.floating is not None else 0.0,
                 min_inlier_ratio=p.loop_min_inlier_ratio,
                 min_inliers=p.loop_min_inliers,
                 inlier_distance=p.inlier_distance,
@@ -212,6 +225,8 @@ class SubmapGraph:
             )
             if not match.accepted:
                 continue
+            if lost:
+                self.floating = None  # the lost stretch is tied to the map again
             self.edges.append(
                 Edge(
                     old.index,
