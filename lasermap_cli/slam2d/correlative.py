@@ -123,6 +123,27 @@ class ScoreMap:
             )
         self.levels: list[F32] = [np.ascontiguousarray(score)]
 
+    @classmethod
+    def of_points(cls, points: F64, cell_size: float, truncation: float) -> ScoreMap:
+        """The likelihood of a point cloud (a finished submap's, whose grid is gone): 1 at a
+        point's cell, falling to 0 at ``truncation`` from the nearest point (as the TSD's
+        surface band), 0 beyond and outside the points' extent plus that margin."""
+        from scipy.ndimage import distance_transform_edt
+
+        self = cls.__new__(cls)
+        self.cell_size = cell_size
+        margin = math.ceil(truncation / cell_size) + 1
+        cells = np.floor(np.asarray(points, np.float64) / cell_size).astype(np.int64)
+        lo = cells.min(axis=0) - margin
+        hi = cells.max(axis=0) + margin
+        self.gx0, self.gy0 = int(lo[0]), int(lo[1])
+        occupied = np.ones((int(hi[1] - lo[1]) + 1, int(hi[0] - lo[0]) + 1), bool)
+        occupied[cells[:, 1] - lo[1], cells[:, 0] - lo[0]] = False
+        d = distance_transform_edt(occupied) * cell_size
+        score = np.clip(1.0 - d / truncation, 0.0, 1.0).astype(np.float32)
+        self.levels = [np.ascontiguousarray(score)]
+        return self
+
     def level(self, h: int) -> F32:
         """Pyramid level ``h`` (0: the likelihood grid itself)."""
         while len(self.levels) <= h:

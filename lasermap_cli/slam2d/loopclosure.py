@@ -19,7 +19,7 @@ __all__ = [
     "LoopMatch",
     "PointMap",
     "match_submaps",
-    "match_submaps_any_heading",
+    "match_submaps_lost",
     "point_map",
     "voxel_downsample",
 ]
@@ -175,60 +175,45 @@ def match_submaps(
     return LoopMatch(pose, ratio, n_in, rms, eig, ok, S @ M @ S)
 
 
-def match_submaps_any_heading(
+def match_submaps_lost(
     old: PointMap,
     new_points: F64,
     guess: F64,
-    half_range: float,
+    window: tuple[float, float],
     *,
-    step: float = math.radians(5.0),
-    keep: int = 3,
+    cell_size: float = 0.05,
+    truncation: float = 0.1,
     inlier_distance: float = 0.1,
     min_inlier_ratio: float = 0.7,
     min_inliers: int = 100,
 ) -> LoopMatch:
-    """`match_submaps` when the heading of ``guess`` is known only to ±``half_range`` (rad): a
-    coarse registration (every 4th point, the two widest gates) from every heading ``step``
-    apart (about the registration's basin), scored by the points it brings within the inlier
-    distance; the best ``keep`` are verified in full and the accepted one with the most
-    inliers is returned (else the best rejected one); with ``half_range`` 0 it is
-    `match_submaps` itself. The submap begun after a lost track has an unknown heading: from
-    the held one, its loops fall outside the basin."""
-    half = min(math.pi, max(0.0, half_range))
-    if half == 0.0:
-        return match_submaps(
-            old,
-            new_points,
-            guess,
-            inlier_distance=inlier_distance,
-            min_inlier_ratio=min_inlier_ratio,
-            min_inliers=min_inliers,
-        )
-    n = math.ceil(half / step)
-    offsets = [0.0] + [d for i in range(1, n + 1) for d in (i * half / n, -i * half / n)]
-    if n and half >= math.pi:
-        offsets.pop()  # −π is +π
-    if len(old.points) < 10 or len(new_points) < 10:
-        return match_submaps(old, new_points, guess)
-    coarse = new_points[::4] if len(new_points) >= 200 else new_points
-    scored: list[tuple[int, F64]] = []
-    for d in offsets:
-        start = guess + np.array([0.0, 0.0, d])
-        pose, q = _icp(old, coarse, start, (1.0, 0.5), coarse_stride=1)
-        dist, _ = old.tree.query(q, distance_upper_bound=inlier_distance)
-        scored.append((int(np.isfinite(dist).sum()), pose))
-    scored.sort(key=lambda t: -t[0])
-    best: LoopMatch | None = None
-    for _, pose in scored[:keep]:
-        match = match_submaps(
-            old,
-            new_points,
-            pose,
-            inlier_distance=inlier_distance,
-            min_inlier_ratio=min_inlier_ratio,
-            min_inliers=min_inliers,
-        )
-        if best is None or (match.accepted, match.inliers) > (best.accepted, best.inliers):
-            best = match
-    assert best is not None
-    return best
+    """`match_submaps` when ``guess`` is known only to ±``window`` = (m, rad): the pose within
+    it that best places the new points on the old submap's likelihood (`correlative_search`
+    over a grid of its points: exhaustive, by branch and bound), then verified as
+    `match_submaps` from there. A submap begun after a lost track is where the walk went while
+    nothing matched: its loops lie outside any registration's basin from the held pose.
+    With a zero window it is `match_submaps` itself."""
+    from lasermap_cli.slam2d.correlative import ScoreMap, correlative_search
+
+    verify = {
+        "inlier_distance": inlier_distance,
+        "min_inlier_ratio": min_inlier_ratio,
+        "min_inliers": min_inliers,
+    }
+    half_xy, half_yaw = window
+    if (half_xy <= 0 and half_yaw <= 0) or len(old.points) < 10 or len(new_points) < 10:
+        return match_submaps(old, new_points, guess, **verify)  # type: ignore[arg-type]
+    # at twice the tracking grid's cell and band: the search need only land in the basin of
+    # the verification's ICP (first gate 1 m), and a window of metres is 8× cheaper so
+    coarse = 2.0 * cell_size
+    scores = ScoreMap.of_points(old.points, coarse, 2.0 * truncation)
+    found = correlative_search(
+        scores,
+        new_points,
+        np.asarray(guess, np.float64),
+        window_xy=max(half_xy, coarse),
+        window_yaw=min(math.pi, max(half_yaw, 0.0)),
+        max_points=200,
+    )
+    start = guess if found is None else found.pose
+    return match_submaps(old, new_points, start, **verify)  # type: ignore[arg-type]

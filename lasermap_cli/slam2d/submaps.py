@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from lasermap_cli.slam2d.loopclosure import (
     PointMap,
-    match_submaps_any_heading,
+    match_submaps_lost,
     point_map,
     voxel_downsample,
 )
@@ -197,19 +197,23 @@ class SubmapGraph:
                 continue
             oc = self.corrected[old.index]
             old_track = rotate(old.track, float(oc[2])) + oc[:2]
+            # across the restart edge of a lost stretch that no loop has tied to the map again,
+            # the pose is known only to that edge's σ (zero: known, the plain registration)
+            window = (0.0, 0.0)
+            if self.floating is not None and old.index < self.floating[0]:
+                window = self.floating[1]
             gap = np.hypot(*(old_track[:, None, :] - my_track[None, :, :]).reshape(-1, 2).T)
-            if len(gap) == 0 or gap.min() > radius:
+            if len(gap) == 0 or gap.min() > radius + window[0]:
                 continue
             self.candidates += 1
             guess = relative_pose(self.corrected[old.index], me)
-            # across the restart edge of a lost stretch that no loop has tied to the map again,
-            # the heading is known only to that edge's σ (0: known, the plain registration)
-            lost = self.floating is not None and old.index < self.floating[0]
-            match = match_submaps_any_heading(
+            match = match_submaps_lost(
                 old.cloud,
                 sm.cloud.points,
                 guess,
-                self.floating[1][1] if lost and self.floating is not None else 0.0,
+                window,
+                cell_size=p.cell_size,
+                truncation=p.truncation,
                 min_inlier_ratio=p.loop_min_inlier_ratio,
                 min_inliers=p.loop_min_inliers,
                 inlier_distance=p.inlier_distance,
@@ -225,7 +229,7 @@ class SubmapGraph:
             )
             if not match.accepted:
                 continue
-            if lost:
+            if window[0] > 0 or window[1] > 0:
                 self.floating = None  # the lost stretch is tied to the map again
             self.edges.append(
                 Edge(

@@ -6,8 +6,9 @@ For each log of ``../shared/data/carmen`` (Freiburg building 079, Intel Research
 `run_slam2d` with the default parameters (``--set key=value`` changes one, to judge a change on
 all logs) in a fresh process per log (so that the peak RSS is the log's) and reports the ATE
 after the SE(2) Umeyama alignment over all scans (RMSE, median, max), the yaw RMSE, the
-unmatched share, the verdict of the result (`Slam2dResult.verdict`, `lost_track`), loops, scans/s and
-peak RSS. Writes tests/benchmarks/results/slam2d_real.json (with ``--first`` or ``--set``: a
+unmatched share, the verdict of the result (`Slam2dResult.verdict`, `lost_track`), loops, scans/s,
+peak RSS, and the map's agreement with itself where the walk came back (`revisit_consistency`,
+for the SLAM's poses and for the reference's: the reference is itself a SLAM result). Writes tests/benchmarks/results/slam2d_real.json (with ``--first`` or ``--set``: a
 name that says so).
 
     .venv/bin/python tests/benchmarks/bench_slam2d_real.py [--logs freiburg-079,intel,aces] \
@@ -41,6 +42,51 @@ def _peak_rss_mb() -> float:
     return float("nan")
 
 
+def revisit_consistency(
+    scans: list[Any], poses: Any, *, min_gap_s: float = 60.0, samples: int = 300, seed: int = 0
+) -> dict[str, float]:
+    """How well the map agrees with itself where the walk came back: for ``samples`` scans
+    (seeded draw), each return within 10 m to the nearest return of the scans taken at least
+    ``min_gap_s`` earlier or later (within 0.5 m), placed by ``poses``; the median over scans of
+    the median distance and the mean share within 5 cm. A reference that is itself a SLAM
+    result (the corrected CARMEN logs) gets the same number: where the two are alike, an ATE
+    against it cannot tell which is right."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    world, times = [], []
+    for s, (x, y, yaw) in zip(scans, poses, strict=True):
+        r = np.asarray(s.ranges, np.float64)
+        a = s.angle_min + s.angle_increment * np.arange(len(r))
+        ok = np.isfinite(r) & (r > s.range_min) & (r < min(s.range_max, 10.0))
+        world.append(
+            np.column_stack([x + r[ok] * np.cos(yaw + a[ok]), y + r[ok] * np.sin(yaw + a[ok])])
+        )
+        times.append(np.full(int(ok.sum()), s.stamp))
+    pts, t = np.concatenate(world), np.concatenate(times)
+    tree = cKDTree(pts)
+    rng = np.random.default_rng(seed)
+    medians, shares = [], []
+    for i in rng.choice(len(scans), min(samples, len(scans)), replace=False):
+        q = world[i]
+        if len(q) == 0:
+            continue
+        dist, idx = tree.query(q, k=64, distance_upper_bound=0.5)
+        found = np.isfinite(dist)
+        far = np.zeros_like(found)
+        far[found] = np.abs(t[idx[found]] - scans[i].stamp) >= min_gap_s
+        nearest = np.where(far, dist, np.inf).min(axis=1)
+        nearest = nearest[np.isfinite(nearest)]
+        if len(nearest) >= 20:
+            medians.append(float(np.median(nearest)))
+            shares.append(float(np.mean(nearest < 0.05)))
+    return {
+        "median_m": round(float(np.median(medians)), 4) if medians else float("nan"),
+        "within_5cm": round(float(np.mean(shares)), 4) if shares else float("nan"),
+        "scans": len(medians),
+    }
+
+
 def run_log(path: Path, first: int | None, overrides: dict[str, Any]) -> dict[str, Any]:
     """One log: read, track, compare with the reference."""
     import numpy as np
@@ -68,6 +114,7 @@ def run_log(path: Path, first: int | None, overrides: dict[str, Any]) -> dict[st
     errors = planar_errors(res.poses, reference)
     errors_tracked = planar_errors(res.poses_odometry, reference)
     matched = int(sum(s.matched for s in res.status))
+    peak_rss = _peak_rss_mb()  # the read and the SLAM's (before the consistency's KD-trees)
     return {
         "log": path.name,
         "scans": len(scans),
@@ -84,11 +131,13 @@ def run_log(path: Path, first: int | None, overrides: dict[str, Any]) -> dict[st
         "loop_candidates": res.loop_candidates,
         "accuracy": errors.to_dict(),
         "accuracy_before_loop_closure": errors_tracked.to_dict(),
+        "revisit_consistency": revisit_consistency(scans, res.poses),
+        "revisit_consistency_reference": revisit_consistency(scans, reference),
         "read_s": round(read_s, 2),
         "slam_wall_s": round(wall, 2),
         "slam_cpu_s": round(cpu, 2),
         "scans_per_s": round(len(scans) / wall, 1),
-        "peak_rss_mb": round(_peak_rss_mb(), 1),
+        "peak_rss_mb": round(peak_rss, 1),
     }
 
 
@@ -120,7 +169,9 @@ def main() -> None:
             f"{a['ate_median_m'] * 100:.2f}, max {a['ate_max_m'] * 100:6.1f}), yaw "
             f"{a['yaw_rmse_deg']:.2f}°, unmatched {r['unmatched_share'] * 100:.1f} %, "
             f"{r['loop_closures']} loops, {r['scans_per_s']:.0f} scans/s, "
-            f"{r['peak_rss_mb']:.0f} MB{', LOST' if r['lost_track'] else ''}",
+            f"{r['peak_rss_mb']:.0f} MB{', LOST' if r['lost_track'] else ''}; revisits "
+            f"{r['revisit_consistency']['median_m'] * 1000:.1f} mm (reference "
+            f"{r['revisit_consistency_reference']['median_m'] * 1000:.1f} mm)",
             flush=True,
         )
     result = {

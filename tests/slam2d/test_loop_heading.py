@@ -1,4 +1,4 @@
-"""Loop verification of a submap whose heading is unknown (begun after a lost track)."""
+"""Loop verification of a submap whose pose is known only roughly (begun after a lost track)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from lasermap_cli.slam2d.loopclosure import (
     match_submaps,
-    match_submaps_any_heading,
+    match_submaps_lost,
     point_map,
     voxel_downsample,
 )
@@ -37,7 +37,7 @@ def _submap_cloud(poses: list[np.ndarray], frame: np.ndarray, seed: int) -> np.n
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_a_lost_stretch_is_found_again_from_any_heading(seed: int) -> None:
+def test_a_lost_stretch_is_found_again_from_any_heading_within_its_window(seed: int) -> None:
     rng = np.random.default_rng(100 + seed)
     old_frame = np.array([3.0, 2.0, 0.3])
     old = point_map(_submap_cloud([old_frame, np.array([4.0, 2.5, 0.5])], old_frame, seed))
@@ -49,7 +49,7 @@ def test_a_lost_stretch_is_found_again_from_any_heading(seed: int) -> None:
     gates = dict(min_inlier_ratio=0.7, min_inliers=100, inlier_distance=0.1)
 
     from_held = match_submaps(old, new, held, **gates)
-    found = match_submaps_any_heading(old, new, held, math.pi, **gates)
+    found = match_submaps_lost(old, new, held, (0.5, math.pi), **gates)
 
     err = found.relative - truth
     assert not (
@@ -61,13 +61,13 @@ def test_a_lost_stretch_is_found_again_from_any_heading(seed: int) -> None:
     assert abs(math.remainder(err[2], math.tau)) < math.radians(0.5)
 
 
-def test_a_known_heading_is_the_plain_match() -> None:
+def test_a_known_pose_is_the_plain_match() -> None:
     frame = np.array([3.0, 2.0, 0.3])
     old = point_map(_submap_cloud([frame], frame, 0))
     new = _submap_cloud([frame + np.array([0.2, 0.1, 0.05])], frame + np.array([0.2, 0.1, 0.05]), 1)
     guess = np.array([0.15, 0.05, 0.0])
     gates = dict(min_inlier_ratio=0.7, min_inliers=100, inlier_distance=0.1)
     plain = match_submaps(old, new, guess, **gates)
-    same = match_submaps_any_heading(old, new, guess, 0.0, **gates)
+    same = match_submaps_lost(old, new, guess, (0.0, 0.0), **gates)
     assert plain.accepted and same.accepted
     np.testing.assert_array_equal(same.relative, plain.relative)

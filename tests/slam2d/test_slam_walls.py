@@ -122,3 +122,26 @@ def test_old_robot_180_degrees_one_degree_few_scans_per_second(ransac: str) -> N
     ate, yaw = _errors(res, truth)
     assert sum(s.matched for s in res.status) >= len(scans) - 1
     assert ate < 0.03 and yaw < 0.5
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_stretch_mapped_anew_after_a_lost_track_is_tied_back_to_the_map(seed: int) -> None:
+    """The profiler sees nothing for 2.5 s (longer than ``restart_after_s``) while the walk
+    goes on and turns: the track is lost, and mapping starts anew from the held pose, whose
+    heading is then tens of degrees off. The loops of the new stretch are searched from every
+    heading its restart edge allows, so once one ties it to the old map, the scans after the
+    gap sit where they belong."""
+    t, truth = loop_path(45.0, 10.0)
+    scans = make_scans(room_walls(), t, truth, seed=seed)
+    gap = np.flatnonzero((t >= 12.0) & (t < 14.5))
+    for i in gap:
+        scans[i] = _blank(scans[i], np.inf)
+    res = run_slam2d(scans, Slam2dParams(submap_scans=50), initial_pose=truth[0])
+    assert res.restarts == 1
+    after = np.arange(gap[-1] + 1, len(t))
+    held_yaw = math.degrees(
+        abs(math.remainder(truth[after[0], 2] - truth[gap[0] - 1, 2], math.tau))
+    )
+    assert held_yaw > 20, "the lost stretch must begin well outside a registration's basin"
+    ate, yaw = _errors(res, truth[after], res.poses[after])
+    assert ate < 0.05 and yaw < 0.5
