@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
+
+from lasermap_cli.slam2d.correlative import ScoreMap, correlative_search
 
 __all__ = [
     "LoopMatch",
@@ -193,16 +196,17 @@ def match_submaps_lost(
     `match_submaps` from there. A submap begun after a lost track is where the walk went while
     nothing matched: its loops lie outside any registration's basin from the held pose.
     With a zero window it is `match_submaps` itself."""
-    from lasermap_cli.slam2d.correlative import ScoreMap, correlative_search
-
-    verify = {
-        "inlier_distance": inlier_distance,
-        "min_inlier_ratio": min_inlier_ratio,
-        "min_inliers": min_inliers,
-    }
+    verify = partial(
+        match_submaps,
+        old,
+        new_points,
+        inlier_distance=inlier_distance,
+        min_inlier_ratio=min_inlier_ratio,
+        min_inliers=min_inliers,
+    )
     half_xy, half_yaw = window
     if (half_xy <= 0 and half_yaw <= 0) or len(old.points) < 10 or len(new_points) < 10:
-        return match_submaps(old, new_points, guess, **verify)  # type: ignore[arg-type]
+        return verify(guess)
     # at twice the tracking grid's cell and band: the search need only land in the basin of
     # the verification's ICP (first gate 1 m), and a window of metres is 8× cheaper so
     coarse = 2.0 * cell_size
@@ -216,4 +220,4 @@ def match_submaps_lost(
         max_points=200,
     )
     start = guess if found is None else found.pose
-    return match_submaps(old, new_points, start, **verify)  # type: ignore[arg-type]
+    return verify(start)
