@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
+from scipy.ndimage import distance_transform_edt
 
 from lasermap_cli.slam2d.tsd_grid import TsdGrid
 
@@ -88,23 +89,33 @@ class FreeRays:
 
 
 class ScoreMap:
-    """The likelihood grid of one TSD grid and its max-pooled pyramid (built on demand).
+    """A likelihood grid (of a TSD grid, `of_grid`; of a point cloud, `of_points`) and its
+    max-pooled pyramid (built on demand).
 
     With ``free`` (the recent scans' rays), the cells those rays crossed (seen empty) score
     ``free_score`` (< 0): a scan placed so that its returns lie in space seen empty is worse
     than one whose extra returns fall where nothing was seen (a corridor's unmapped end).
     """
 
-    def __init__(
-        self,
+    def __init__(self, score: F32, cell_size: float, gx0: int, gy0: int) -> None:
+        """``score`` (rows y, columns x) whose cell (0, 0) is the global cell (``gx0``, ``gy0``)
+        of size ``cell_size``; `of_grid` and `of_points` build one."""
+        self.cell_size = cell_size
+        self.gx0, self.gy0 = gx0, gy0
+        self.levels: list[F32] = [np.ascontiguousarray(score, np.float32)]
+
+    @classmethod
+    def of_grid(
+        cls,
         grid: TsdGrid,
         min_weight: float = 0.0,
         *,
         free: list[FreeRays] | None = None,
         free_score: float = -1.0,
-    ) -> None:
-        self.cell_size = grid.cell_size
-        self.gx0, self.gy0 = grid.gx0, grid.gy0
+    ) -> ScoreMap:
+        """The likelihood of a TSD grid: 1 on the surface, 0 at the truncation radius and
+        where nothing (or no more than ``min_weight``) was seen; ``free`` rays carve
+        ``free_score``."""
         sdf = np.nan_to_num(grid.sdf, nan=grid.truncation)
         score = np.clip(1.0 - np.abs(sdf) / grid.truncation, 0.0, 1.0).astype(np.float32)
         score[grid.weight <= min_weight] = 0.0
@@ -121,28 +132,22 @@ class ScoreMap:
                 2.0 * grid.truncation,
                 free_score,
             )
-        self.levels: list[F32] = [np.ascontiguousarray(score)]
+        return cls(score, grid.cell_size, grid.gx0, grid.gy0)
 
     @classmethod
     def of_points(cls, points: F64, cell_size: float, truncation: float) -> ScoreMap:
         """The likelihood of a point cloud (a finished submap's, whose grid is gone): 1 at a
-        point's cell, falling to 0 at ``truncation`` from the nearest point (as the TSD's
-        surface band), 0 beyond and outside the points' extent plus that margin."""
-        from scipy.ndimage import distance_transform_edt
-
-        self = cls.__new__(cls)
-        self.cell_size = cell_size
+        point's cell, falling to 0 at ``truncation`` from the nearest point (the TSD's surface
+        band), 0 beyond and outside the points' extent plus that margin."""
         margin = math.ceil(truncation / cell_size) + 1
         cells = np.floor(np.asarray(points, np.float64) / cell_size).astype(np.int64)
         lo = cells.min(axis=0) - margin
         hi = cells.max(axis=0) + margin
-        self.gx0, self.gy0 = int(lo[0]), int(lo[1])
-        occupied = np.ones((int(hi[1] - lo[1]) + 1, int(hi[0] - lo[0]) + 1), bool)
-        occupied[cells[:, 1] - lo[1], cells[:, 0] - lo[0]] = False
-        d = distance_transform_edt(occupied) * cell_size
+        empty = np.ones((int(hi[1] - lo[1]) + 1, int(hi[0] - lo[0]) + 1), bool)
+        empty[cells[:, 1] - lo[1], cells[:, 0] - lo[0]] = False
+        d = distance_transform_edt(empty) * cell_size
         score = np.clip(1.0 - d / truncation, 0.0, 1.0).astype(np.float32)
-        self.levels = [np.ascontiguousarray(score)]
-        return self
+        return cls(score, cell_size, int(lo[0]), int(lo[1]))
 
     def level(self, h: int) -> F32:
         """Pyramid level ``h`` (0: the likelihood grid itself)."""

@@ -356,7 +356,7 @@ class Tracker:
         p = self.p
         key = (target.index, target.scans)
         if self._scores is None or self._scores[0] != key[0] or key[1] - self._scores[1] >= 5:
-            self._scores = (key[0], key[1], ScoreMap(target.grid, free=self.free_rays))
+            self._scores = (key[0], key[1], ScoreMap.of_grid(target.grid, free=self.free_rays))
         self.searches += 1
         cs = correlative_search(
             self._scores[2], pts, pred, window_xy=xy, window_yaw=yaw, max_points=p.search_points

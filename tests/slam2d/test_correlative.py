@@ -39,7 +39,7 @@ def test_finds_a_pose_a_metre_and_thirty_degrees_off() -> None:
     truth = np.array([3.8, 3.5, 0.3 + math.radians(30)])
     pts, _ = _scan_points(truth, seed=1)
     m = correlative_search(
-        ScoreMap(grid, free=[free]), pts, np.array([3.0, 4.0, 0.3]),
+        ScoreMap.of_grid(grid, free=[free]), pts, np.array([3.0, 4.0, 0.3]),
         window_xy=1.5, window_yaw=math.radians(45),
     )  # fmt: skip
     assert m is not None
@@ -50,7 +50,7 @@ def test_finds_a_pose_a_metre_and_thirty_degrees_off() -> None:
 def test_branch_and_bound_returns_the_exhaustive_optimum() -> None:
     """Pruning by the max-pooled bounds never loses the best full-resolution candidate."""
     grid, free = _map_at(np.array([3.0, 4.0, 0.3]))
-    scores = ScoreMap(grid, free=[free])
+    scores = ScoreMap.of_grid(grid, free=[free])
     centre = np.array([3.3, 3.8, 0.45])
     pts, _ = _scan_points(np.array([3.4, 3.7, 0.5]), seed=2)
     pts = pts[::8]
