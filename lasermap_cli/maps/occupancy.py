@@ -1,9 +1,18 @@
 """Hit/miss occupancy grids from the 2D profiler and a trajectory (planar projection).
 
 Every beam is walked through the grid cell by cell (`lasermap_cli.maps.raycast.walk_cells_2d`,
-Amanatides & Woo 1987): the cells it passes are *misses*, the cell of its end point a *hit*. A cell's occupancy is ``p = hits / (hits + misses)``; three
-states: unknown (no observation), occupied (``p > occupied_threshold``), free (otherwise),
-with the noise fringe of surfaces left unknown (`occupancy_states`, ``sharpen``).
+Amanatides & Woo 1987): the cells it passes are *misses*, the cell of its end point a *hit*. A
+cell's occupancy is ``p = hits / (hits + misses)``; three states: unknown (no observation),
+occupied (``p > occupied_threshold``), free (otherwise), with the noise fringe of surfaces left
+unknown (`occupancy_states`, ``sharpen``).
+
+Misses stop short of the hit (paper 003's "misses only up to the hit, minus a margin"): a beam
+that meets a wall at a grazing angle θ runs inside the wall's own cells for about a cell / sin θ
+before it ends, and counted as misses there it erases the wall that its neighbours hit (a
+corridor wall seen along its length kept a third of its cells). So a return's misses end where
+the beam comes within ``surface_margin`` (perpendicular to the surface, one cell by default) of
+the surface it hit: ``surface_margin / sin θ`` before the end, at most `MAX_MISS_MARGIN`, with θ
+from the neighbouring returns of the same scan (`sin_incidence`).
 
 Ranges follow REP 117: a finite range inside [range_min, range_max) is a return; ``+inf`` (and
 a finite range at or beyond ``range_max``) means nothing within range. Such a no-return carves
@@ -17,6 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -27,15 +37,29 @@ from lasermap_cli.io.records import LaserScan
 from lasermap_cli.maps.raycast import cells_bound_2d, walk_cells_2d
 
 __all__ = [
+    "MAX_MISS_MARGIN",
     "HitMissGrid",
+    "PlanarRays",
     "count_hits_misses",
     "occupancy_states",
     "profiler_occupancy",
     "profiler_rays",
+    "sin_incidence",
 ]
 
 F64 = NDArray[np.float64]
 UNKNOWN, FREE, OCCUPIED = -1, 0, 100
+MAX_MISS_MARGIN = 0.5  # m: the longest stretch before a hit left without misses (θ → 0)
+
+
+class PlanarRays(NamedTuple):
+    """Beams in the map plane: (M, 2) sensor and end xy, (M,) return flags and the sine of
+    each return's incidence on the surface it hit (1 for no-returns and isolated returns)."""
+
+    starts: F64
+    ends: F64
+    hit: NDArray[np.bool_]
+    sin_incidence: F64
 
 
 @dataclass(frozen=True)
@@ -68,8 +92,8 @@ def profiler_rays(
     no_return_free: float | None = None,
     max_range: float | None = None,
     time_offset: float = 0.0,
-) -> tuple[F64, F64, NDArray[np.bool_]]:
-    """Planar beams of ``scans``: (M, 2) sensor xy, (M, 2) end xy and (M,) hit flags, in map.
+) -> PlanarRays:
+    """Planar beams of ``scans`` in the map frame (`PlanarRays`).
 
     Every beam uses the pose ``T_map_base`` interpolated at its own time (stamp + i ·
     time_increment + ``time_offset``) composed with ``T_base_profiler``; beams outside the
@@ -79,6 +103,7 @@ def profiler_rays(
     starts: list[F64] = []
     ends: list[F64] = []
     hits: list[NDArray[np.bool_]] = []
+    sines: list[F64] = []
     batch: list[LaserScan] = []
 
     def flush() -> None:
@@ -89,6 +114,7 @@ def profiler_rays(
         ranges = np.concatenate([np.asarray(s.ranges, np.float64) for s in batch])
         rmin = np.concatenate([np.full(len(s.ranges), s.range_min) for s in batch])
         rmax = np.concatenate([np.full(len(s.ranges), s.range_max) for s in batch])
+        sizes = [len(s.ranges) for s in batch]
         batch.clear()
         with np.errstate(invalid="ignore"):
             ret = np.isfinite(ranges) & (ranges >= rmin) & (ranges < rmax)
@@ -98,6 +124,8 @@ def profiler_rays(
         if not use.any():
             return
         carve = rmax if no_return_free is None else np.minimum(rmax, no_return_free)
+        scan_id = np.repeat(np.arange(len(sizes)), sizes)
+        sines.append(sin_incidence(ranges, angles, ret, scan_id)[use])
         length = np.where(ret, ranges, carve)[use]
         hit = ret[use]
         if max_range is not None:
@@ -121,8 +149,44 @@ def profiler_rays(
             beams = 0
     flush()
     if not starts:
-        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, bool)
-    return np.concatenate(starts), np.concatenate(ends), np.concatenate(hits)
+        return PlanarRays(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0))
+    return PlanarRays(
+        np.concatenate(starts), np.concatenate(ends), np.concatenate(hits), np.concatenate(sines)
+    )
+
+
+def sin_incidence(
+    ranges: F64, angles: F64, ret: NDArray[np.bool_], scan_id: NDArray[np.int64]
+) -> F64:
+    """|sin| of the angle between each beam and the surface it hit, in the sensor's plane.
+
+    The surface's direction is the chord between the returns either side of the beam in the
+    same scan (``scan_id`` equal), or between the beam and its one neighbouring return; 1 where
+    a beam has no neighbouring return (or is not a return itself). A depth edge reads as a
+    grazing surface: its beams keep a longer stretch free of misses, which costs free space
+    only, never a wall.
+    """
+    r = np.where(ret, ranges, np.nan)
+    x, y = r * np.cos(angles), r * np.sin(angles)
+
+    def neighbour(a: F64, step: int) -> F64:
+        out = np.full_like(a, np.nan)
+        same = np.zeros(len(a), bool)
+        if step > 0:
+            out[step:], same[step:] = a[:-step], scan_id[step:] == scan_id[:-step]
+        else:
+            out[:step], same[:step] = a[-step:], scan_id[:step] == scan_id[-step:]
+        return np.where(same & np.isfinite(out), out, np.nan)
+
+    ax, ay = neighbour(x, 1), neighbour(y, 1)
+    bx, by = neighbour(x, -1), neighbour(y, -1)
+    ax, ay = np.where(np.isfinite(ax), ax, x), np.where(np.isfinite(ay), ay, y)
+    bx, by = np.where(np.isfinite(bx), bx, x), np.where(np.isfinite(by), by, y)
+    tx, ty = bx - ax, by - ay
+    norm = np.hypot(tx, ty)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sin = np.abs(np.cos(angles) * ty - np.sin(angles) * tx) / norm
+    return np.where(np.isfinite(sin) & (norm > 0), np.minimum(sin, 1.0), 1.0)
 
 
 def count_hits_misses(
@@ -133,13 +197,16 @@ def count_hits_misses(
     resolution: float,
     bounds: tuple[float, float, float, float] | None = None,
     margin: float = 0.5,
+    miss_margin: F64 | float = 0.0,
     progress: Callable[[int], None] | None = None,
 ) -> HitMissGrid:
     """Ray-cast (M, 2) segments ``starts → ends`` and count hits (end cells of ``hit`` rays) and
     misses (every other cell passed) per cell of a grid of ``resolution`` m.
 
     ``bounds`` = (xmin, ymin, xmax, ymax) fixes the grid; by default it covers all segments plus
-    ``margin``. Parts of rays outside the grid are ignored. ``progress`` gets rays done.
+    ``margin``. Parts of rays outside the grid are ignored. ``miss_margin`` (m, one per ray or
+    one for all) is the stretch before a hit where the ray counts no misses (the module doc).
+    ``progress`` gets rays done.
     """
     starts = np.asarray(starts, np.float64).reshape(-1, 2)
     ends = np.asarray(ends, np.float64).reshape(-1, 2)
@@ -161,11 +228,17 @@ def count_hits_misses(
     g1 = (ends - origin) / resolution
     ends_local = ends - origin
     hit = np.ascontiguousarray(hit, np.bool_)
+    length = np.linalg.norm(ends - starts, axis=1)
+    short = np.broadcast_to(np.asarray(miss_margin, np.float64), length.shape)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        keep = np.clip(1.0 - short / length, 0.0, 1.0)
+    keep = np.where(np.isfinite(keep), keep, 1.0)
+    g1_miss = np.where(hit[:, None], g0 + (g1 - g0) * keep[:, None], g1)
     chunk = 1 << 18  # rays per call: the progress bar moves
     for a in range(0, len(g0), chunk):
         b = min(a + chunk, len(g0))
         _count_rays(
-            g0[a:b], g1[a:b], hit[a:b], ends_local[a:b], width, height, hits, misses, sum_x, sum_y
+            g0[a:b], g1[a:b], g1_miss[a:b], hit[a:b], ends_local[a:b], hits, misses, sum_x, sum_y
         )
         if progress is not None:
             progress(b)
@@ -182,31 +255,40 @@ def count_hits_misses(
 def _count_rays(
     g0: F64,
     g1: F64,
+    g1_miss: F64,
     hit: NDArray[np.bool_],
     ends_local: F64,
-    width: int,
-    height: int,
     hits: NDArray[np.int64],
     misses: NDArray[np.int64],
     sum_x: F64,
     sum_y: F64,
 ) -> None:
     """Walk every segment ``g0 → g1`` (cell units) through the grid (`walk_cells_2d`) and count
-    a miss in each cell it passes, a hit (with its end point ``ends_local``, m) in its last
-    cell when ``hit``; cells outside the (height, width) grid are skipped."""
+    a hit (with its end point ``ends_local``, m) in its last cell when ``hit``, and a miss in
+    each cell it passes before that: for a hit only up to the cell of ``g1_miss``, a point on
+    the same segment (so a prefix of the same walk). Cells outside the grid are skipped."""
+    height, width = hits.shape
     cells = np.empty((cells_bound_2d(g0, g1), 2), np.int64)
     for k in range(len(g0)):
         n = walk_cells_2d(g0[k, 0], g0[k, 1], g1[k, 0], g1[k, 1], cells)
-        for j in range(n):
+        if n == 0:
+            continue
+        stop = n - 1 if hit[k] else n
+        if hit[k] and (g1_miss[k, 0] != g1[k, 0] or g1_miss[k, 1] != g1[k, 1]):
+            sx, sy = np.floor(g1_miss[k, 0]), np.floor(g1_miss[k, 1])
+            for j in range(n - 1, -1, -1):
+                if cells[j, 0] == sx and cells[j, 1] == sy:
+                    stop = min(j + 1, n - 1)
+                    break
+        for j in range(stop):
             ix, iy = cells[j, 0], cells[j, 1]
-            if not (0 <= ix < width and 0 <= iy < height):
-                continue
-            if j == n - 1 and hit[k]:
-                hits[iy, ix] += 1
-                sum_x[iy, ix] += ends_local[k, 0]
-                sum_y[iy, ix] += ends_local[k, 1]
-            else:
+            if 0 <= ix < width and 0 <= iy < height:
                 misses[iy, ix] += 1
+        ix, iy = cells[n - 1, 0], cells[n - 1, 1]
+        if hit[k] and 0 <= ix < width and 0 <= iy < height:
+            hits[iy, ix] += 1
+            sum_x[iy, ix] += ends_local[k, 0]
+            sum_y[iy, ix] += ends_local[k, 1]
 
 
 def occupancy_states(
@@ -259,19 +341,30 @@ def profiler_occupancy(
     sharpen: bool = True,
     no_return_free: float | None = None,
     max_range: float | None = None,
+    surface_margin: float | None = None,
     bounds: tuple[float, float, float, float] | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> tuple[NDArray[np.int8], HitMissGrid]:
     """Occupancy grid of the profiler along ``trajectory`` (``T_map_base``): states and counts.
 
     The states use ``p = hits/(hits+misses) > occupied_threshold`` (see `occupancy_states`);
-    wrap them as ``OccupancyGrid(states, counts.resolution, (*counts.origin, 0.0))``.
+    wrap them as ``OccupancyGrid(states, counts.resolution, (*counts.origin, 0.0))``. A return's
+    misses stop ``surface_margin`` (m, perpendicular; None: one cell, 0: off) short of the
+    surface it hit (the module doc).
     """
-    starts, ends, hit = profiler_rays(
+    rays = profiler_rays(
         scans, trajectory, T_base_profiler, no_return_free=no_return_free, max_range=max_range
     )
+    margin = resolution if surface_margin is None else float(surface_margin)
+    miss_margin = np.minimum(margin / np.maximum(rays.sin_incidence, 1e-6), MAX_MISS_MARGIN)
     counts = count_hits_misses(
-        starts, ends, hit, resolution=resolution, bounds=bounds, progress=progress
+        rays.starts,
+        rays.ends,
+        rays.hit,
+        resolution=resolution,
+        miss_margin=miss_margin,
+        bounds=bounds,
+        progress=progress,
     )
     states = occupancy_states(
         counts,

@@ -76,7 +76,7 @@ def test_a_no_return_carves_nothing_by_default() -> None:
     o = counts.origin
     assert state(states, o, 6.0, 0.0) == -1  # beyond the panel: never seen
     assert state(states, o, HALF + 0.5, 0.0) == -1
-    _, _, hit = profiler_rays(scans(gap=True), still(), np.eye(4))
+    hit = profiler_rays(scans(gap=True), still(), np.eye(4)).hit
     assert hit.all()  # only returns make rays
 
 
@@ -90,7 +90,7 @@ def test_a_no_return_is_free_up_to_the_given_range_when_asked() -> None:
 
 
 def test_beams_outside_the_trajectory_are_dropped() -> None:
-    starts, _, _ = profiler_rays(scans(), still(10.0, 10.2), np.eye(4))
+    starts = profiler_rays(scans(), still(10.0, 10.2), np.eye(4)).starts
     assert 0 < len(starts) < 20 * 720
 
 
@@ -128,3 +128,61 @@ def test_counting_walks_the_same_cells_as_the_exact_traversal() -> None:
     assert hits.sum() > 500 and misses.sum() > 10_000
     np.testing.assert_array_equal(counts.hits, hits)
     np.testing.assert_array_equal(counts.misses, misses)
+
+
+def corridor_walk(seed: int, noise: float) -> tuple[list[LaserScan], Trajectory]:
+    """A sensor walking 4 m along x at y = 0 between walls at y = ±1.0 (offset inside their
+    cells by the seed), 0.1 m between scans: the walls 6–14 m ahead are seen only at grazing
+    angles (sin θ ≤ 0.17)."""
+    rng = np.random.default_rng(seed)
+    wall = 1.0 + rng.uniform(0.005, 0.045)
+    beams, inc = 541, np.deg2rad(270) / 540
+    angle_min = -np.deg2rad(135)
+    angles = angle_min + inc * np.arange(beams)
+    out, xs = [], np.arange(0.0, 4.0, 0.1)
+    for k, _ in enumerate(xs):
+        with np.errstate(divide="ignore"):
+            r = np.where(np.abs(np.sin(angles)) > 1e-9, wall / np.abs(np.sin(angles)), np.inf)
+        r = np.where(r < 20.0, r + rng.normal(0, noise, beams), np.inf)
+        out.append(
+            LaserScan(
+                stamp=float(k),
+                frame_id="profiler",
+                angle_min=angle_min,
+                angle_increment=inc,
+                time_increment=0.0,
+                scan_time=0.04,
+                range_min=0.05,
+                range_max=30.0,
+                ranges=r.astype(np.float32),
+            )
+        )
+    times = np.arange(len(xs), dtype=float)
+    poses = Trajectory(times, Rotation.identity(len(xs)), np.column_stack([xs, 0 * xs, 0 * xs]))
+    return out, poses
+
+
+def test_a_wall_seen_at_grazing_angles_is_kept() -> None:
+    """The beams that meet a corridor wall far ahead run through the wall's own cells before
+    they end: counted as misses there they erased the wall (by the old rule), so
+    misses now stop a cell short of the surface along the beam. Over seeds and noise levels
+    the wall is whole, one cell thick, and the corridor between stays free."""
+    for seed, noise in ((0, 0.005), (1, 0.01), (2, 0.02)):
+        scans_, walk = corridor_walk(seed, noise)
+        for margin, expect_whole in ((None, True), (0.0, False)):
+            states, counts = profiler_occupancy(
+                scans_, walk, np.eye(4), resolution=0.05, surface_margin=margin
+            )
+            o = counts.origin
+            xs = np.arange(6.025, 14.0, 0.05)
+            rows = np.floor((np.array([-1.1, -1.0, 1.0, 1.1]) - o[1]) / 0.05).astype(int)
+            cols = np.floor((xs - o[0]) / 0.05).astype(int)
+            wall = (states[rows[2] : rows[3] + 1][:, cols] == 100).any(axis=0)
+            if expect_whole:
+                assert wall.mean() >= 0.97, (seed, noise, wall.mean())
+                thick = (states[rows[2] - 2 : rows[3] + 3][:, cols] == 100).sum(axis=0)
+                assert np.median(thick) <= 2, (seed, noise)
+                inside = states[np.floor((np.array([-0.6, 0.6]) - o[1]) / 0.05).astype(int)]
+                assert (inside[:, cols] == 0).mean() >= 0.99, (seed, noise)
+            else:
+                assert wall.mean() < 0.5, (seed, noise, wall.mean())  # the failure mode
