@@ -44,6 +44,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "EVALUATION_NAME",
+    "GT_NAVIGATION",
     "GT_OCCUPANCY",
     "GT_RIG",
     "GT_SCENE",
@@ -67,12 +68,16 @@ EVALUATION_NAME = "evaluation.json"
 GT_TRAJECTORY = "gt_trajectory.tum"
 GT_RIG = "gt_rig.yaml"
 GT_SCENE = "gt_scene.ply"
-GT_OCCUPANCY = "gt_occupancy.yaml"
+GT_OCCUPANCY = "gt_occupancy.yaml"  # the profiler's plane
+GT_NAVIGATION = "gt_navigation.yaml"  # the robot's height band
 
 # estimate in OUT -> (part, how it is compared)
 TRAJECTORIES: dict[str, bool] = {"trajectory.tum": False, "trajectory_2d.tum": True}  # planar?
 CLOUDS: dict[str, str] = {"cloud.laz": "trajectory.tum", "cloud_unwound.laz": "trajectory_2d.tum"}
 GRIDS: dict[str, str] = {"occupancy.yaml": "trajectory.tum", "map_2d.yaml": "trajectory_2d.tum"}
+# estimate grid -> its reference: the navigation map shows the robot's band, the profiler map
+# its own plane (a folder from before gt_navigation falls back to gt_occupancy)
+GRID_REFERENCES: dict[str, str] = {"occupancy.yaml": GT_NAVIGATION, "map_2d.yaml": GT_OCCUPANCY}
 
 F64 = NDArray[np.float64]
 
@@ -484,6 +489,12 @@ def occupancy_agreement(estimate: Any, reference: Any) -> dict[str, Any]:
 # a whole survey
 
 
+def _grid_reference(gt: Path, name: str) -> str:
+    """The ground-truth grid ``name`` is scored against (`GRID_REFERENCES`)."""
+    reference = GRID_REFERENCES[name]
+    return reference if (gt / reference).exists() else GT_OCCUPANCY
+
+
 def _part(
     missing: list[str], files: Sequence[Path], compute: Callable[[], dict[str, Any]]
 ) -> dict[str, Any]:
@@ -592,11 +603,16 @@ def evaluate_survey(
             frame = f"map → world by the {traj['umeyama']['alignment']['method']} alignment of {trajectory_name}"
         else:
             frame = f"as stored (no {trajectory_name} alignment available)"
-        reference_grid = read_map_server(gt / GT_OCCUPANCY)
-        return {"frame": frame, **occupancy_agreement(grid, reference_grid)}
+        reference = _grid_reference(gt, name)
+        reference_grid = read_map_server(gt / reference)
+        return {
+            "frame": frame,
+            "reference": reference,
+            **occupancy_agreement(grid, reference_grid),
+        }
 
     occupancy = {
-        name: _part(missing, [out / name, gt / GT_OCCUPANCY], partial(grid_part, name))
+        name: _part(missing, [out / name, gt / _grid_reference(gt, name)], partial(grid_part, name))
         for name in GRIDS
     }
 

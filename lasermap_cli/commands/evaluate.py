@@ -25,8 +25,9 @@ def evaluate(
         exists=True,
         file_okay=False,
         dir_okay=True,
-        help="Folder with gt_trajectory.tum, gt_rig.yaml, gt_scene.ply, gt_occupancy.yaml "
-        "(`lasermap simulate` writes them beside the log).",
+        help="Folder with gt_trajectory.tum, gt_rig.yaml, gt_scene.ply, gt_occupancy.yaml (the "
+        "profiler's plane), gt_navigation.yaml (the robot's band; `lasermap simulate` writes "
+        "them beside the log).",
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the evaluation as JSON."),
     max_points: int = typer.Option(
@@ -200,20 +201,23 @@ def _print_tables(result: dict[str, Any], written: Path) -> None:
             )
     console.print(table)
 
-    table = Table(title="Occupancy vs gt_occupancy.yaml", title_justify="left")
-    for column in ("file", "Δ all", "Δ known", "IoU occupied", "IoU ±1 cell", "cells"):
-        table.add_column(column, justify="left" if column == "file" else "right")
+    table = Table(title="Occupancy vs the ground-truth grids (within 10 cm)", title_justify="left")
+    columns = ("file", "reference", "Δ all", "IoU occupied", "IoU ±1 cell", "precision")
+    for column in (*columns, "recall (seen)", "free outside"):
+        table.add_column(column, justify="left" if column in ("file", "reference") else "right")
     for name, part in result["occupancy"].items():
         if part["status"] != "ok":
-            table.add_row(name, _why(part), "", "", "", "")
+            table.add_row(name, _why(part), "", "", "", "", "", "")
             continue
         table.add_row(
             name,
+            part["reference"],
             f"{part['delta_percent']:.2f} %",
-            f"{part['delta_known_percent']:.2f} %",
             f"{part['iou_occupied']:.3f}",
             f"{part['iou_occupied_tolerant']:.3f}",
-            f"{part['cells_compared']:,}",
+            f"{part['occupied_precision']:.3f}",
+            f"{part['occupied_recall_seen']:.3f}",
+            f"{100 * part['free_outside']:.2f} %",
         )
     console.print(table)
     if result["missing"]:

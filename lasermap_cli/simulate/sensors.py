@@ -223,13 +223,16 @@ class OccupancyCounter:
         self.misses += np.bincount(cells[keep], minlength=len(self.misses))
 
     def grid(self) -> OccupancyGrid:
-        """Unknown where never observed; occupied where hits ≥ 1 and hits/(hits+misses) > 0.5."""
+        """Unknown where never observed, occupied where a beam ended, free elsewhere.
+
+        The beams are noise-free and see only the static scene, so every end lies on a surface:
+        one hit is proof. A hit-ratio rule (p > 0.5, as before) dropped the walls that beams
+        see at grazing angles, since those run through the wall's own cells before they end
+        (a corridor wall seen from far along it came out free next to unknown)."""
         total = self.hits + self.misses
-        with np.errstate(invalid="ignore", divide="ignore"):
-            p = self.hits / total
         cells = np.full(total.shape, -1, np.int8)
         cells[total > 0] = 0
-        cells[(self.hits > 0) & (p > 0.5)] = 100
+        cells[self.hits > 0] = 100
         data = cells.reshape(self.height, self.width)
         rows = np.flatnonzero((data >= 0).any(axis=1))
         cols = np.flatnonzero((data >= 0).any(axis=0))

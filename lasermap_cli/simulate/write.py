@@ -23,7 +23,7 @@ from scipy.spatial.transform import Rotation
 
 from lasermap_cli.errors import ExportError
 from lasermap_cli.io.atomic import atomic_dir, atomic_path, atomic_write_text
-from lasermap_cli.io.grids import write_map_server
+from lasermap_cli.io.grids import OccupancyGrid, write_map_server
 from lasermap_cli.io.records import JointStateSample, LaserScan, OdometrySample, PointSlice
 from lasermap_cli.io.rig import Rig, write_rig
 from lasermap_cli.io.trajectories import write_tum
@@ -45,13 +45,18 @@ from lasermap_cli.simulate.survey import JOINT_TOPIC, ODOMETRY_TOPIC, SimulatedS
 __all__ = [
     "COMPRESSIONS",
     "LOG_FORMATS",
+    "NAVIGATION_BAND",
     "check_log_options",
     "log_path",
     "message_count",
+    "navigation_truth",
     "write_ground_truth",
     "write_ply_mesh",
     "write_survey",
 ]
+
+# (step, robot) heights over the floor of gt_navigation, m: export-map's defaults
+NAVIGATION_BAND = (0.1, 1.0)
 
 LOG_FORMATS = ("bag", "ros2", "mcap")
 COMPRESSIONS = ("none", "lz4", "bz2", "zstd")
@@ -669,8 +674,12 @@ def write_survey(
             "rig": "gt_rig.yaml",
             "scene": "gt_scene.ply",
             "occupancy": "gt_occupancy.yaml",
-            "occupancy_rule": "unknown if never observed; occupied if hits >= 1 and "
-            "hits/(hits+misses) > 0.5; else free (noise-free profiler beams, true poses, no people)",
+            "occupancy_rule": "the profiler's plane: unknown if never observed; occupied where a "
+            "beam ended; else free (noise-free profiler beams of the static scene, true poses)",
+            "navigation": "gt_navigation.yaml",
+            "navigation_rule": f"the robot's band ({NAVIGATION_BAND[0]}, {NAVIGATION_BAND[1]}] m "
+            "over the floor: occupied where a static surface lies in it, free where the walked "
+            "path reaches without crossing one, else unknown (Scene.band_truth)",
         },
     }
     atomic_write_text(out / "survey.json", json.dumps(info, indent=2) + "\n")
@@ -707,8 +716,24 @@ def _unset_optional(survey: SimulatedSurvey) -> set[str]:
     return unset
 
 
+def navigation_truth(survey: SimulatedSurvey) -> OccupancyGrid:
+    """The true navigation map of the robot's band `NAVIGATION_BAND` over the floor, at the
+    occupancy resolution: what `lasermap export-map`'s navigation map should show."""
+    vertices, _ = survey.scene.mesh(cylinder_segments=8)
+    floor = float(survey.scene.z_min)
+    return survey.scene.band_truth(
+        tuple(vertices[:, :2].min(axis=0) - 1.0),
+        tuple(vertices[:, :2].max(axis=0) + 1.0),
+        survey.config.occupancy_resolution,
+        floor + NAVIGATION_BAND[0],
+        floor + NAVIGATION_BAND[1],
+        survey.gt_trajectory.translations[:, :2],
+    )
+
+
 def write_ground_truth(survey: SimulatedSurvey, out_dir: str | os.PathLike[str]) -> None:
-    """gt_trajectory.tum, gt_rig.yaml, gt_scene.ply and gt_occupancy.pgm/.yaml in ``out_dir``."""
+    """gt_trajectory.tum, gt_rig.yaml, gt_scene.ply, gt_occupancy.pgm/.yaml (the profiler's
+    plane) and gt_navigation.pgm/.yaml (the robot's band) in ``out_dir``."""
     out = Path(out_dir)
     write_tum(out / "gt_trajectory.tum", survey.gt_trajectory)
     write_rig(
@@ -720,3 +745,4 @@ def write_ground_truth(survey: SimulatedSurvey, out_dir: str | os.PathLike[str])
     vertices, triangles = survey.scene.mesh()
     write_ply_mesh(out / "gt_scene.ply", vertices, triangles)
     write_map_server(out / "gt_occupancy.yaml", survey.gt_occupancy)
+    write_map_server(out / "gt_navigation.yaml", navigation_truth(survey))

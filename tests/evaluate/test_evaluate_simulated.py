@@ -2,7 +2,8 @@
 
 The scanner's own points, unwound with the true trajectory and rig, must lie on gt_scene.ply
 within the range noise (except the people walking through); the guess rig's error is what
-the simulator perturbed; gt_occupancy compared with itself is identical.
+the simulator perturbed; the true grids score as identical, each against its own reference
+(occupancy.yaml against gt_navigation, map_2d.yaml against gt_occupancy).
 """
 
 from __future__ import annotations
@@ -45,8 +46,10 @@ def simulated(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, dict[str, 
     write_cloud(out / "cloud.laz", Cloud.from_xyz(np.concatenate(parts)), fields=())
     write_rig(out / "rig.yaml", survey.guess_rig)
     from lasermap_cli.io.grids import write_map_server
+    from lasermap_cli.simulate.write import navigation_truth
 
-    write_map_server(out / "occupancy.yaml", survey.gt_occupancy)
+    write_map_server(out / "occupancy.yaml", navigation_truth(survey))
+    write_map_server(out / "map_2d.yaml", survey.gt_occupancy)
     return survey, evaluate_survey(out, root / "gt", max_points=100_000)
 
 
@@ -77,7 +80,12 @@ def test_guess_rig_error_is_the_perturbation(simulated: tuple[Any, dict[str, Any
 
 
 def test_true_grid_is_identical(simulated: tuple[Any, dict[str, Any]]) -> None:
-    grid = simulated[1]["occupancy"]["occupancy.yaml"]
-    assert grid["status"] == "ok"
-    assert grid["iou_occupied"] == pytest.approx(1.0)
-    assert grid["delta_percent"] == pytest.approx(0.0)
+    for name, reference in (
+        ("occupancy.yaml", "gt_navigation.yaml"),
+        ("map_2d.yaml", "gt_occupancy.yaml"),
+    ):
+        grid = simulated[1]["occupancy"][name]
+        assert grid["status"] == "ok" and grid["reference"] == reference
+        assert grid["iou_occupied"] == pytest.approx(1.0)
+        assert grid["delta_percent"] == pytest.approx(0.0)
+        assert grid["occupied_recall"] == pytest.approx(1.0)

@@ -45,6 +45,8 @@ def test_simulate_writes_log_and_ground_truth(tmp_path: Path) -> None:
         "gt_scene.ply",
         "gt_occupancy.pgm",
         "gt_occupancy.yaml",
+        "gt_navigation.pgm",
+        "gt_navigation.yaml",
         "survey.json",
         "report.json",
     ):
@@ -86,3 +88,12 @@ def test_simulate_rejects_bad_options(tmp_path: Path, capsys: pytest.CaptureFixt
 def test_help_shows_an_example(capsys: pytest.CaptureFixture[str]) -> None:
     assert _run(["simulate", "--help"]) == 0
     assert "lasermap simulate -o survey --preset sample" in capsys.readouterr().out
+
+
+def test_navigation_truth_band_is_the_export_default() -> None:
+    """gt_navigation shows the band export-map's navigation map shows by default."""
+    from lasermap_cli.config.export import ExportConfig
+    from lasermap_cli.simulate.write import NAVIGATION_BAND
+
+    config = ExportConfig()
+    assert (config.step_height, config.robot_height) == NAVIGATION_BAND

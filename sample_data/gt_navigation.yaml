@@ -1,0 +1,7 @@
+image: gt_navigation.pgm
+mode: trinary
+resolution: 0.05
+origin: [-19.1, -9.3, 0.0]
+negate: 0
+occupied_thresh: 0.65
+free_thresh: 0.196
