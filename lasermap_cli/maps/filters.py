@@ -6,13 +6,13 @@ Each returns the indices (or mask) of the points to keep, so every per-point att
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
-
-from lasermap_cli.maps.raycast import segment_cells_batched
 
 __all__ = [
     "DynamicParams",
@@ -137,7 +137,6 @@ def dynamic_points(
     t_max = np.full(len(uniq), -np.inf)
     np.minimum.at(t_min, inverse, times)
     np.maximum.at(t_max, inverse, times)
-    passes = np.zeros(len(uniq), np.int64)
     rays = np.arange(0, n, max(int(ray_step), 1))
     vec = xyz[rays] - origins[rays]
     dist = np.linalg.norm(vec, axis=1)
@@ -148,26 +147,29 @@ def dynamic_points(
     g0 = (origins[rays] - lo) / voxel
     g1 = (origins[rays] + vec[keep] * scale - lo) / voxel
     # voxel → index of its hit voxel: a dense table when the box is small enough, else a search
-    dense = None
+    dense = np.zeros(0, np.int32)
     if int(np.prod(dims)) <= 60_000_000:
-        dense = np.full(int(np.prod(dims)), -1, np.int32 if len(uniq) < 2**31 else np.int64)
-        dense[uniq] = np.arange(len(uniq))
+        dense = np.full(int(np.prod(dims)), -1, np.int32)
+        dense[uniq] = np.arange(len(uniq), dtype=np.int32)
+    passes = np.zeros(len(uniq), np.int64)
+    chunk = 1 << 18  # rays per call: the progress bar moves
     traversed = 0
-    for offset, seg, cells, _ in segment_cells_batched(g0, g1):
-        traversed += len(seg)
-        flat = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
-        if dense is not None:
-            pos = dense[flat]
-            found = pos >= 0
-        else:
-            pos = np.minimum(np.searchsorted(uniq, flat), len(uniq) - 1)
-            found = uniq[pos] == flat
-        v = pos[found]
-        t = times[rays[offset + seg[found]]]
-        other = (t < t_min[v] - min_time_gap) | (t > t_max[v] + min_time_gap)
-        passes += np.bincount(v[other], minlength=len(uniq))
-        if progress is not None and len(seg):
-            progress(int(seg[-1]) + 1)
+    for a in range(0, len(rays), chunk):
+        b = min(a + chunk, len(rays))
+        traversed += _count_passes(
+            g0[a:b],
+            g1[a:b],
+            times[rays[a:b]],
+            dims,
+            dense,
+            uniq,
+            t_min,
+            t_max,
+            float(min_time_gap),
+            passes,
+        )
+        if progress is not None:
+            progress(b)
     dyn_voxel = (passes >= max(int(min_passes), 1)) & (passes > ratio * hit_count)
     return DynamicRemoval(
         dynamic=dyn_voxel[inverse],
@@ -176,3 +178,67 @@ def dynamic_points(
         rays_cast=len(rays),
         cells_traversed=int(traversed),
     )
+
+
+@njit(cache=True, nogil=True)
+def _count_passes(
+    g0: F64,
+    g1: F64,
+    ray_time: F64,
+    dims: NDArray[np.int64],
+    dense: NDArray[np.int32],
+    uniq: NDArray[np.int64],
+    t_min: F64,
+    t_max: F64,
+    min_time_gap: float,
+    passes: NDArray[np.int64],
+) -> int:
+    """Walk every ray ``g0 → g1`` (voxel units) voxel by voxel (Amanatides & Woo, as
+    `raycast.walk_cells_2d` in 3D) and count a pass in each voxel with hits (``dense`` index,
+    or a search of the sorted ``uniq`` keys when ``dense`` is empty) whose hit times lie more
+    than ``min_time_gap`` from the ray's time; returns the voxels visited."""
+    traversed = 0
+    ny, nz = dims[1], dims[2]
+    for r in range(len(g0)):
+        x0, y0, z0 = g0[r, 0], g0[r, 1], g0[r, 2]
+        x1, y1, z1 = g1[r, 0], g1[r, 1], g1[r, 2]
+        if not (math.isfinite(x0 + y0 + z0) and math.isfinite(x1 + y1 + z1)):
+            continue
+        ix, iy, iz = math.floor(x0), math.floor(y0), math.floor(z0)
+        ex, ey, ez = math.floor(x1), math.floor(y1), math.floor(z1)
+        dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
+        sx = 1 if dx > 0 else -1
+        sy = 1 if dy > 0 else -1
+        sz = 1 if dz > 0 else -1
+        tx = ((ix + 1 - x0) / dx if dx > 0 else (x0 - ix) / -dx) if dx != 0 else math.inf
+        ty = ((iy + 1 - y0) / dy if dy > 0 else (y0 - iy) / -dy) if dy != 0 else math.inf
+        tz = ((iz + 1 - z0) / dz if dz > 0 else (z0 - iz) / -dz) if dz != 0 else math.inf
+        ddx = abs(1.0 / dx) if dx != 0 else math.inf
+        ddy = abs(1.0 / dy) if dy != 0 else math.inf
+        ddz = abs(1.0 / dz) if dz != 0 else math.inf
+        t = ray_time[r]
+        while True:
+            traversed += 1
+            if ix >= 0 and iy >= 0 and iz >= 0 and iy < ny and iz < nz:
+                flat = (ix * ny + iy) * nz + iz
+                if len(dense):
+                    pos = dense[flat] if flat < len(dense) else -1
+                else:
+                    pos = np.searchsorted(uniq, flat)
+                    if pos >= len(uniq) or uniq[pos] != flat:
+                        pos = -1
+                if pos >= 0 and (t < t_min[pos] - min_time_gap or t > t_max[pos] + min_time_gap):
+                    passes[pos] += 1
+            if ix == ex and iy == ey and iz == ez:
+                break
+            # the next voxel lies across the nearest grid plane; an axis at its end stays
+            if ix != ex and (tx <= ty or iy == ey) and (tx <= tz or iz == ez):
+                ix += sx
+                tx += ddx
+            elif iy != ey and (ty <= tz or iz == ez):
+                iy += sy
+                ty += ddy
+            else:
+                iz += sz
+                tz += ddz
+    return traversed
