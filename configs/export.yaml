@@ -31,7 +31,7 @@ floor_height: null       # floor z in the map frame, m; null: estimated (densest
 floor_tolerance: 0.05    # points this near a cell's floor are floor (make the cell free), m
 max_floor_step: 0.15     # a cell's local floor may differ from the global one by this much, m
 floor_window: 5          # sliding window (cells, square) of the local floor minimum
-occupancy_min_points: 2  # points in the height band that make a cell an obstacle
+occupancy_min_points: null  # band points that make an obstacle; null: 1 after dynamic removal, else 2
 occupancy_rays: true     # free space along the sensor rays projected into the plane (needs poses)
 follow_floor: false      # grow the floor cell by cell (steps <= step_height): ramps and low steps stay floor
 

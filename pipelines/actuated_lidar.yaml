@@ -11,3 +11,4 @@ stages:
   export:
     # the final cloud of this pipeline is the calibrated unwound cloud
     robot_height: 1.0
+    dynamic_removal: true  # people out of the navigation map (and a point per cell suffices)

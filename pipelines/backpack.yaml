@@ -7,4 +7,5 @@ stages:
   unwind: {}
   calibrate: {}
   refine: {}
-  export: {}
+  export:
+    dynamic_removal: true  # people out of the navigation map (and a point per cell suffices)

@@ -58,7 +58,12 @@ class ExportConfig(StageConfig):
         0.15, ge=0, description="local floor within this of the global, m"
     )
     floor_window: int = Field(5, ge=1, description="sliding window of the local floor, cells")
-    occupancy_min_points: int = Field(2, ge=1, description="band points that make an obstacle")
+    occupancy_min_points: int | None = Field(
+        None,
+        ge=1,
+        description="band points that make an obstacle; null: 1 after dynamic removal (the "
+        "people are gone), else 2 (a passer-by's stray point is not a wall)",
+    )
     occupancy_rays: bool = Field(
         True, description="free space along sensor rays projected into the plane (needs poses)"
     )
@@ -100,6 +105,15 @@ class ExportConfig(StageConfig):
         elif self.trajectory_format == "kitti":
             out += ["trajectory_kitti.txt", "trajectory_kitti_times.txt"]
         return tuple(out)
+
+    @property
+    def obstacle_min_points(self) -> int:
+        """``occupancy_min_points`` resolved: with the people removed one band point is
+        evidence enough (a sparse cloud leaves many wall and table cells a single point),
+        without it a lone point may be a passer-by's."""
+        if self.occupancy_min_points is not None:
+            return self.occupancy_min_points
+        return 1 if self.dynamic_removal else 2
 
     @field_validator("crop")
     @classmethod

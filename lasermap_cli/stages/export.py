@@ -269,7 +269,7 @@ def _write_occupancy(
         config,
         NavigationParams,
         resolution=config.occupancy_resolution,
-        min_points=config.occupancy_min_points,
+        min_points=config.obstacle_min_points,
     )
     xyz = cloud.xyz
     bounds = _bounds(xyz)

@@ -127,11 +127,26 @@ def test_export_survey_folder(
     assert off_after <= 0.6 * off_before, (off_before, off_after)
     assert on_after >= 0.99 * on_before, (on_before, on_after)
 
-    # navigation map: loads as map_server, walls where the profiler's ground truth has them
+    # navigation map: loads as map_server; against the robot band's truth (the scene's surfaces
+    # between step and robot height), not the profiler plane's gt_occupancy
     nav = read_map_server(survey_out / "occupancy.yaml")
     assert (survey_out / "occupancy.png").stat().st_size > 1000
-    result = compare_grids(nav, read_map_server(gt_dir / "gt_occupancy.yaml"))
-    assert result.iou_occupied_tolerant >= 0.5, result
+    vertices, _ = survey.scene.mesh(cylinder_segments=8)
+    band = survey.scene.band_truth(
+        tuple(vertices[:, :2].min(axis=0) - 1.0),
+        tuple(vertices[:, :2].max(axis=0) + 1.0),
+        0.05,
+        report["occupancy"]["floor_height"] + report["occupancy"]["step_height"],
+        report["occupancy"]["floor_height"] + report["occupancy"]["robot_height"],
+        survey.gt_trajectory.translations[:, :2],
+    )
+    result = compare_grids(nav, band, tolerance=0.1)
+    assert result.occupied_precision >= 0.95, result  # its obstacles are real
+    assert result.free_outside <= 0.02, result  # nothing free behind walls
+    # the tiny survey's cloud leaves many band cells without a point (bench_maps.py: 0.99 on
+    # the dense paper survey). With the people removed one point per cell counts: 0.53 here,
+    # 0.45 with the two points a cell needs without dynamic removal
+    assert result.occupied_recall_seen >= 0.5, result
     assert report["occupancy"]["floor_height"] == pytest.approx(0.0, abs=0.03)
 
     # trajectories load in evo

@@ -95,3 +95,14 @@ def test_format_octomap_writes_only_the_3d_grid(
     out = capsys.readouterr().out
     assert out.startswith("wrote 3D occupancy") and "points to" not in out
     assert (survey / "occupancy3d.bt").is_file() and not list(survey.glob("map.*"))
+
+
+def test_one_band_point_is_an_obstacle_once_the_people_are_removed() -> None:
+    """occupancy_min_points left unset: 2 (a passer-by's stray point is no wall) unless
+    dynamic removal took the people out first, then 1 (a sparse cloud gives many wall and
+    table cells a single point); a value given is kept."""
+    from lasermap_cli.config.export import ExportConfig
+
+    assert ExportConfig().obstacle_min_points == 2
+    assert ExportConfig(dynamic_removal=True).obstacle_min_points == 1
+    assert ExportConfig(dynamic_removal=True, occupancy_min_points=3).obstacle_min_points == 3
