@@ -6,13 +6,14 @@ Each returns the indices (or mask) of the points to keep, so every per-point att
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
+
+from lasermap_cli.maps.raycast import cells_bound_3d, walk_cells_3d
 
 __all__ = [
     "DynamicParams",
@@ -193,52 +194,28 @@ def _count_passes(
     min_time_gap: float,
     passes: NDArray[np.int64],
 ) -> int:
-    """Walk every ray ``g0 → g1`` (voxel units) voxel by voxel (Amanatides & Woo, as
-    `raycast.walk_cells_2d` in 3D) and count a pass in each voxel with hits (``dense`` index,
-    or a search of the sorted ``uniq`` keys when ``dense`` is empty) whose hit times lie more
-    than ``min_time_gap`` from the ray's time; returns the voxels visited."""
+    """Walk every ray ``g0 → g1`` (voxel units, `walk_cells_3d`) and count a pass in each voxel
+    with hits (``dense`` index, or a search of the sorted ``uniq`` keys when ``dense`` is
+    empty) whose hit times lie more than ``min_time_gap`` from the ray's time; returns the
+    voxels visited."""
     traversed = 0
     ny, nz = dims[1], dims[2]
+    cells = np.empty((cells_bound_3d(g0, g1), 3), np.int64)
     for r in range(len(g0)):
-        x0, y0, z0 = g0[r, 0], g0[r, 1], g0[r, 2]
-        x1, y1, z1 = g1[r, 0], g1[r, 1], g1[r, 2]
-        if not (math.isfinite(x0 + y0 + z0) and math.isfinite(x1 + y1 + z1)):
-            continue
-        ix, iy, iz = math.floor(x0), math.floor(y0), math.floor(z0)
-        ex, ey, ez = math.floor(x1), math.floor(y1), math.floor(z1)
-        dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
-        sx = 1 if dx > 0 else -1
-        sy = 1 if dy > 0 else -1
-        sz = 1 if dz > 0 else -1
-        tx = ((ix + 1 - x0) / dx if dx > 0 else (x0 - ix) / -dx) if dx != 0 else math.inf
-        ty = ((iy + 1 - y0) / dy if dy > 0 else (y0 - iy) / -dy) if dy != 0 else math.inf
-        tz = ((iz + 1 - z0) / dz if dz > 0 else (z0 - iz) / -dz) if dz != 0 else math.inf
-        ddx = abs(1.0 / dx) if dx != 0 else math.inf
-        ddy = abs(1.0 / dy) if dy != 0 else math.inf
-        ddz = abs(1.0 / dz) if dz != 0 else math.inf
+        n = walk_cells_3d(g0[r, 0], g0[r, 1], g0[r, 2], g1[r, 0], g1[r, 1], g1[r, 2], cells)
+        traversed += n
         t = ray_time[r]
-        while True:
-            traversed += 1
-            if ix >= 0 and iy >= 0 and iz >= 0 and iy < ny and iz < nz:
-                flat = (ix * ny + iy) * nz + iz
-                if len(dense):
-                    pos = dense[flat] if flat < len(dense) else -1
-                else:
-                    pos = np.searchsorted(uniq, flat)
-                    if pos >= len(uniq) or uniq[pos] != flat:
-                        pos = -1
-                if pos >= 0 and (t < t_min[pos] - min_time_gap or t > t_max[pos] + min_time_gap):
-                    passes[pos] += 1
-            if ix == ex and iy == ey and iz == ez:
-                break
-            # the next voxel lies across the nearest grid plane; an axis at its end stays
-            if ix != ex and (tx <= ty or iy == ey) and (tx <= tz or iz == ez):
-                ix += sx
-                tx += ddx
-            elif iy != ey and (ty <= tz or iz == ez):
-                iy += sy
-                ty += ddy
+        for j in range(n):
+            ix, iy, iz = cells[j, 0], cells[j, 1], cells[j, 2]
+            if ix < 0 or iy < 0 or iz < 0 or iy >= ny or iz >= nz:
+                continue
+            flat = (ix * ny + iy) * nz + iz
+            if len(dense):
+                pos = dense[flat] if flat < len(dense) else -1
             else:
-                iz += sz
-                tz += ddz
+                pos = np.searchsorted(uniq, flat)
+                if pos >= len(uniq) or uniq[pos] != flat:
+                    pos = -1
+            if pos >= 0 and (t < t_min[pos] - min_time_gap or t > t_max[pos] + min_time_gap):
+                passes[pos] += 1
     return traversed

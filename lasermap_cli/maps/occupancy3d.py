@@ -24,6 +24,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from lasermap_cli.maps.raycast import walk_cells_3d
+
 __all__ = [
     "FREE",
     "OCCUPIED",
@@ -148,8 +150,10 @@ def _cast(
     hits: NDArray[np.uint16],
     misses: NDArray[np.uint16],
 ) -> None:
-    """Amanatides–Woo in 3D for every ray (voxel units): misses in the voxels entered before
-    ``length − margin``, a hit in the end voxel unless the ray was cut at ``max_range``."""
+    """Every ray (voxel units) walked voxel by voxel (`walk_cells_3d`): misses in the voxels it
+    enters before ``length − margin``, a hit in its end voxel; a ray longer than ``max_range``
+    is cut there and counts misses to its end, no hit."""
+    cells = np.empty((_bound(g0, g1, max_range), 3), np.int64)
     for r in range(len(g0)):
         x0, y0, z0 = g0[r, 0], g0[r, 1], g0[r, 2]
         dx, dy, dz = g1[r, 0] - x0, g1[r, 1] - y0, g1[r, 2] - z0
@@ -161,40 +165,41 @@ def _cast(
             s = max_range / length
             dx, dy, dz = dx * s, dy * s, dz * s
             length = max_range
-        t_stop = (length - margin) / length if hit else 1.0
-        ix, iy, iz = math.floor(x0), math.floor(y0), math.floor(z0)
-        ex, ey, ez = math.floor(x0 + dx), math.floor(y0 + dy), math.floor(z0 + dz)
-        sx = 1 if dx > 0 else -1
-        sy = 1 if dy > 0 else -1
-        sz = 1 if dz > 0 else -1
-        tx = ((ix + 1 - x0) / dx if dx > 0 else (x0 - ix) / -dx) if dx != 0 else math.inf
-        ty = ((iy + 1 - y0) / dy if dy > 0 else (y0 - iy) / -dy) if dy != 0 else math.inf
-        tz = ((iz + 1 - z0) / dz if dz > 0 else (z0 - iz) / -dz) if dz != 0 else math.inf
-        ddx = abs(1.0 / dx) if dx != 0 else math.inf
-        ddy = abs(1.0 / dy) if dy != 0 else math.inf
-        ddz = abs(1.0 / dz) if dz != 0 else math.inf
-        t_enter = 0.0
-        steps = abs(ex - ix) + abs(ey - iy) + abs(ez - iz)
-        for _ in range(steps):
-            if t_enter < t_stop:
-                _bump(misses, ix, iy, iz)
-            # the next voxel lies across the nearest grid plane; an axis at its end stays
-            if ix != ex and (tx <= ty or iy == ey) and (tx <= tz or iz == ez):
-                t_enter = tx
-                ix += sx
-                tx += ddx
-            elif iy != ey and (ty <= tz or iz == ez):
-                t_enter = ty
-                iy += sy
-                ty += ddy
-            else:
-                t_enter = tz
-                iz += sz
-                tz += ddz
+        n = walk_cells_3d(x0, y0, z0, x0 + dx, y0 + dy, z0 + dz, cells)
+        if n == 0:
+            continue
+        stop = n  # a cut ray: every voxel it passes is seen free
         if hit:
-            _bump(hits, ex, ey, ez)
-        elif t_enter < t_stop:
-            _bump(misses, ix, iy, iz)
+            t_stop = (length - margin) / length
+            stop = n - 1 if t_stop > 0.0 else 0
+            if t_stop > 0.0:  # misses up to the voxel holding the stop point (entered before)
+                sx = math.floor(x0 + dx * t_stop)
+                sy = math.floor(y0 + dy * t_stop)
+                sz = math.floor(z0 + dz * t_stop)
+                for k in range(n - 1, -1, -1):
+                    if cells[k, 0] == sx and cells[k, 1] == sy and cells[k, 2] == sz:
+                        stop = min(k + 1, n - 1)
+                        break
+            _bump(hits, cells[n - 1, 0], cells[n - 1, 1], cells[n - 1, 2])
+        for k in range(stop):
+            _bump(misses, cells[k, 0], cells[k, 1], cells[k, 2])
+
+
+@njit(cache=True, nogil=True)
+def _bound(g0: F64, g1: F64, max_range: float) -> int:
+    """`cells_bound_3d` of the rays after the cut at ``max_range``."""
+    most = 1
+    for r in range(len(g0)):
+        d = g1[r] - g0[r]
+        length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        if not math.isfinite(length + g0[r, 0] + g0[r, 1] + g0[r, 2]):
+            continue
+        scale = min(1.0, max_range / length) if length > 0 else 1.0
+        n = 1
+        for axis in range(3):
+            n += abs(math.floor(g0[r, axis] + d[axis] * scale) - math.floor(g0[r, axis]))
+        most = max(most, n)
+    return most
 
 
 def voxel_agreement(

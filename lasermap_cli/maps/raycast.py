@@ -12,8 +12,9 @@ cases: a corner touched within ~1e-10 of a cell is skipped, and a segment that s
 on a grid line and moves towards lower coordinates starts in the lower cell.
 
 Cost is linear in the number of visited cells (≈ 9 M cells/s on one core in batches of 1 M).
-Consumers that only count or mark cells in 2D walk the segments one by one instead, compiled
-(`walk_cells_2d`: the same cells, about 150 M cells/s, no cell list in memory).
+Consumers that only count or mark cells walk the segments one by one instead, compiled
+(`walk_cells_2d`, `walk_cells_3d`: the same cells, about 150 M cells/s in 2D, no cell list in
+memory).
 """
 
 from __future__ import annotations
@@ -26,7 +27,14 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["segment_cells", "segment_cells_batched", "walk_cells_2d"]
+__all__ = [
+    "cells_bound_2d",
+    "cells_bound_3d",
+    "segment_cells",
+    "segment_cells_batched",
+    "walk_cells_2d",
+    "walk_cells_3d",
+]
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -174,5 +182,59 @@ def cells_bound_2d(g0: F64, g1: F64) -> int:
         x0, y0, x1, y1 = g0[k, 0], g0[k, 1], g1[k, 0], g1[k, 1]
         if math.isfinite(x0) and math.isfinite(y0) and math.isfinite(x1) and math.isfinite(y1):
             n = abs(math.floor(x1) - math.floor(x0)) + abs(math.floor(y1) - math.floor(y0)) + 1
+            most = max(most, n)
+    return most
+
+
+@njit(cache=True, nogil=True)
+def walk_cells_3d(
+    x0: float, y0: float, z0: float, x1: float, y1: float, z1: float, cells: I64
+) -> int:
+    """`walk_cells_2d` in 3D: the voxels (voxel units) the segment passes, in order, into the
+    first rows of ``cells`` ((K, 3); K ≥ |Δ⌊x⌋| + |Δ⌊y⌋| + |Δ⌊z⌋| + 1); returns how many, the
+    last holding the end. A non-finite segment has none."""
+    if not (math.isfinite(x0 + y0 + z0) and math.isfinite(x1 + y1 + z1)):
+        return 0
+    ix, iy, iz = math.floor(x0), math.floor(y0), math.floor(z0)
+    ex, ey, ez = math.floor(x1), math.floor(y1), math.floor(z1)
+    dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
+    sx = 1 if dx > 0 else -1
+    sy = 1 if dy > 0 else -1
+    sz = 1 if dz > 0 else -1
+    tx = ((ix + 1 - x0) / dx if dx > 0 else (x0 - ix) / -dx) if dx != 0 else math.inf
+    ty = ((iy + 1 - y0) / dy if dy > 0 else (y0 - iy) / -dy) if dy != 0 else math.inf
+    tz = ((iz + 1 - z0) / dz if dz > 0 else (z0 - iz) / -dz) if dz != 0 else math.inf
+    ddx = abs(1.0 / dx) if dx != 0 else math.inf
+    ddy = abs(1.0 / dy) if dy != 0 else math.inf
+    ddz = abs(1.0 / dz) if dz != 0 else math.inf
+    k = 0
+    while True:
+        cells[k, 0], cells[k, 1], cells[k, 2] = ix, iy, iz
+        k += 1
+        if ix == ex and iy == ey and iz == ez:
+            return k
+        # the next voxel lies across the nearest grid plane; an axis at its end stays
+        if ix != ex and (tx <= ty or iy == ey) and (tx <= tz or iz == ez):
+            ix += sx
+            tx += ddx
+        elif iy != ey and (ty <= tz or iz == ez):
+            iy += sy
+            ty += ddy
+        else:
+            iz += sz
+            tz += ddz
+
+
+@njit(cache=True, nogil=True)
+def cells_bound_3d(g0: F64, g1: F64) -> int:
+    """The most voxels any of the segments ``g0 → g1`` ((M, 3), voxel units) passes: the size
+    of the `walk_cells_3d` buffer."""
+    most = 1
+    for k in range(len(g0)):
+        a, b = g0[k], g1[k]
+        if math.isfinite(a[0] + a[1] + a[2]) and math.isfinite(b[0] + b[1] + b[2]):
+            n = 1
+            for axis in range(3):
+                n += abs(math.floor(b[axis]) - math.floor(a[axis]))
             most = max(most, n)
     return most
