@@ -19,8 +19,9 @@ Figures per map: occupied precision / recall (and recall of the walls the map sa
 truth), tolerant IoU (compare.py).
 
     nice -n 10 .venv/bin/python tests/benchmarks/bench_maps.py [--preset sample] [--seeds 0 1 2]
+        [--min-points N] [--dynamic-removal]
 
-Writes tests/benchmarks/results/maps_<preset>.json. With ``--only-3d`` (the paper preset's
+Writes tests/benchmarks/results/maps_<preset>[_minN][_dyn][_<scene> when one].json. With ``--only-3d`` (the paper preset's
 size check) it builds only the 3D grid, in a fresh child process so that its wall time and peak
 RSS are the build's own (the cloud streamed from cloud.laz in 2 M-point chunks), and scores it;
 that writes maps3d_<preset>.json.
@@ -62,7 +63,9 @@ def _scores(grid: Any, truth: Any) -> dict[str, float]:
     return {k: round(float(result[k]), 4) for k in KEYS}
 
 
-def run_case(preset: str, seed: int, hard_cases: bool, folder: Path) -> dict[str, Any]:
+def run_case(
+    preset: str, seed: int, hard_cases: bool, folder: Path, nav: dict[str, Any]
+) -> dict[str, Any]:
     from bench_surfels import write_survey_folder
 
     from lasermap_cli.config.export import ExportConfig
@@ -77,7 +80,7 @@ def run_case(preset: str, seed: int, hard_cases: bool, folder: Path) -> dict[str
     survey = simulate_survey(preset_config(preset, seed=seed, hard_cases=hard_cases))
     points = write_survey_folder(survey, folder)
     t_sim = time.perf_counter() - t0
-    config = ExportConfig(occupancy=True, occupancy3d=True)
+    config = ExportConfig(occupancy=True, occupancy3d=True, **nav)
     t0 = time.perf_counter()
     summary = export(folder, config, write_points=False)
     t_export = time.perf_counter() - t0
@@ -218,6 +221,10 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--scenes", nargs="+", default=["building", "hard_cases"])
     parser.add_argument("--only-3d", action="store_true", help="the 3D grid's size check")
+    parser.add_argument("--min-points", type=int, help="occupancy_min_points (default: config)")
+    parser.add_argument(
+        "--dynamic-removal", action="store_true", help="export's dynamic removal before the map"
+    )
     args = parser.parse_args()
     if args.only_3d:
         cases3d = []
@@ -236,16 +243,31 @@ def main() -> None:
         path.write_text(json.dumps(text, indent=2) + "\n")
         print(f"wrote {path}")
         return
+    nav: dict[str, Any] = {"dynamic_removal": bool(args.dynamic_removal)}
+    if args.min_points is not None:
+        nav["occupancy_min_points"] = args.min_points
+    tag = "".join(
+        [
+            f"_min{args.min_points}" if args.min_points else "",
+            "_dyn" if args.dynamic_removal else "",
+            f"_{args.scenes[0]}" if len(args.scenes) == 1 else "",
+        ]
+    )
     cases = []
     for scene in args.scenes:
         for seed in args.seeds:
             with tempfile.TemporaryDirectory(prefix="bench_maps_") as tmp:
-                case = run_case(args.preset, seed, scene == "hard_cases", Path(tmp))
+                case = run_case(args.preset, seed, scene == "hard_cases", Path(tmp), nav)
             cases.append(case)
             print(json.dumps(case), flush=True)
+    flags = (f" --min-points {args.min_points}" if args.min_points else "") + (
+        " --dynamic-removal" if args.dynamic_removal else ""
+    )
     result = {
         "command": f"nice -n 10 .venv/bin/python tests/benchmarks/bench_maps.py --preset "
-        f"{args.preset} --seeds {' '.join(map(str, args.seeds))} --scenes {' '.join(args.scenes)}",
+        f"{args.preset} --seeds {' '.join(map(str, args.seeds))} --scenes "
+        f"{' '.join(args.scenes)}{flags}",
+        "navigation_config": nav,
         "machine": platform.platform(),
         "definition": "2D: compare.py against Scene.band_truth at 5 cm, tolerance 10 cm "
         "(band: step_height..robot_height over the floor; plane: profiler height ± 5 cm); "
@@ -255,7 +277,7 @@ def main() -> None:
         "cases": cases,
     }
     RESULTS.mkdir(exist_ok=True)
-    path = RESULTS / f"maps_{args.preset}.json"
+    path = RESULTS / f"maps_{args.preset}{tag}.json"
     path.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {path}")
 
