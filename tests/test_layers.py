@@ -70,10 +70,11 @@ def test_nothing_below_the_cli_imports_it(path: Path) -> None:
 
 @pytest.mark.parametrize("path", _modules(*DOMAIN), ids=lambda p: str(p.relative_to(PACKAGE)))
 def test_the_domain_does_not_import_the_stages(path: Path) -> None:
+    above = ("stages", "pipeline", "batch", "tools")  # the command work of tools/ too
     bad = sorted(
         name
         for name in _imports(path)
-        if name.startswith(("lasermap_cli.stages", "lasermap_cli.pipeline", "lasermap_cli.batch"))
+        if name.startswith(tuple(f"lasermap_cli.{layer}" for layer in above))
     )
     assert not bad, f"{path.relative_to(PACKAGE)} imports {', '.join(bad)}"
 

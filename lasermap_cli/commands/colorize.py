@@ -54,9 +54,9 @@ def colorize(
 
         lasermap colorize runs/survey --camera-topic /camera/color/image_raw -o cloud_rgb.laz
     """
-    from lasermap_cli.colorize import colorize_run
     from lasermap_cli.colour import ColourParams
     from lasermap_cli.progress import progress_bar
+    from lasermap_cli.tools.colorize import colorize_run
 
     params = ColourParams(window=window, views=views, max_depth=max_depth, time_offset=time_offset)
     with progress_bar("colorize", None, "images") as advance:

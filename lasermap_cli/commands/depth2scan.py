@@ -76,7 +76,7 @@ def depth2scan(
     from lasermap_cli.io.atomic import check_output_file
     from lasermap_cli.io.logwriter import output_typestore
     from lasermap_cli.progress import progress_bar
-    from lasermap_cli.rgbd import VirtualPose, depth_to_scans, pose_matrix
+    from lasermap_cli.tools.rgbd import VirtualPose, depth_to_scans, pose_matrix
 
     if virtual_frame is not None and virtual_pose is not None:
         raise typer.BadParameter("pass --virtual-frame or --virtual-pose, not both")

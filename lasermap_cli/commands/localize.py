@@ -80,9 +80,9 @@ def localize(
     from dataclasses import replace
 
     from lasermap_cli.errors import ConfigError
-    from lasermap_cli.localization import localize_log
     from lasermap_cli.localize import MclParams
     from lasermap_cli.progress import progress_bar
+    from lasermap_cli.tools.localization import localize_log
 
     if (init is None) == (not global_start):
         raise ConfigError("give either --init X,Y,YAW (tracking) or --global")

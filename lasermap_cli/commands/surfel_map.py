@@ -74,8 +74,8 @@ def surfel_map(
     """
     from lasermap_cli.maps.surfel_navigation import SurfelNavigationParams
     from lasermap_cli.progress import progress_bar
-    from lasermap_cli.surfel_map import make_surfel_map, surfel_inputs
     from lasermap_cli.surfels import SurfelParams
+    from lasermap_cli.tools.surfel_map import make_surfel_map, surfel_inputs
 
     inputs = surfel_inputs(source, output=output, trajectory=trajectory, rig=rig)
     with progress_bar("surfels", inputs.points, "points") as advance:

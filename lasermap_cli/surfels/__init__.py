@@ -7,7 +7,7 @@ distribution, a normal facing the viewers, a planarity figure and the view direc
 - `surfel_map`: `SurfelMap` from the sums (`surfels_from_sums`, `build_surfel_map`).
 - `views`: the view-direction bins (a 32-bit mask of azimuth × elevation cells).
 
-No file I/O here: `lasermap_cli.io.surfels` reads and writes the PLY, `lasermap_cli.surfel_map`
+No file I/O here: `lasermap_cli.io.surfels` reads and writes the PLY, `lasermap_cli.tools.surfel_map`
 builds a map from a survey's files.
 """
 

@@ -42,13 +42,6 @@ ROOT = Path(__file__).resolve().parents[2]
 RESULTS = Path(__file__).resolve().parent / "results"
 sys.path.insert(0, str(ROOT))
 
-from lasermap_cli.localization import (  # noqa: E402
-    PlanarTrack,
-    localize_log,
-    observations_2d,
-    observations_3d,
-    track_from_matrices,
-)
 from lasermap_cli.localize import (  # noqa: E402
     LocalizationMap,
     MclParams,
@@ -60,6 +53,13 @@ from lasermap_cli.localize import (  # noqa: E402
 from lasermap_cli.localize.models import loglik_3d  # noqa: E402
 from lasermap_cli.simulate import SimulatedSurvey, preset_config, simulate_survey  # noqa: E402
 from lasermap_cli.simulate.write import write_survey  # noqa: E402
+from lasermap_cli.tools.localization import (  # noqa: E402
+    PlanarTrack,
+    localize_log,
+    observations_2d,
+    observations_3d,
+    track_from_matrices,
+)
 from tests.localize.scenes import BASE_Z, map_walk, start_pose, write_map  # noqa: E402
 
 GLOBAL_AFTER_S = 10.0

@@ -47,8 +47,8 @@ def _peak_mb() -> float:
 
 def _case(folder: str, voxel: float, nav: bool, queue: Any) -> None:
     sys.path.insert(0, str(ROOT))
-    from lasermap_cli.surfel_map import make_surfel_map, surfel_inputs
     from lasermap_cli.surfels import SurfelParams
+    from lasermap_cli.tools.surfel_map import make_surfel_map, surfel_inputs
 
     base = _peak_mb()
     out = Path(folder)

@@ -9,13 +9,6 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from lasermap_cli.localization import (
-    PlanarTrack,
-    observations_2d,
-    observations_3d,
-    slam2d_track,
-    track_from_matrices,
-)
 from lasermap_cli.localize import (
     MclParams,
     Observation,
@@ -27,6 +20,13 @@ from lasermap_cli.localize import (
 from lasermap_cli.localize.filter import low_variance_indices
 from lasermap_cli.localize.models import loglik_2d, loglik_3d
 from lasermap_cli.surfels import SurfelMap
+from lasermap_cli.tools.localization import (
+    PlanarTrack,
+    observations_2d,
+    observations_3d,
+    slam2d_track,
+    track_from_matrices,
+)
 from tests.localize.scenes import BASE_Z, SecondWalk, rms, start_pose
 
 F64 = np.ndarray

@@ -1,6 +1,6 @@
 """The work of ``lasermap colorize``: a finished run's cloud coloured from a camera in its log.
 
-Beside the stages (like `lasermap_cli.rgbd`): it reads ``OUT/cloud.laz`` and
+Beside the stages (like `lasermap_cli.tools.rgbd`): it reads ``OUT/cloud.laz`` and
 ``OUT/trajectory.tum`` (the log named in ``OUT/report.json`` unless one is given), the camera's
 CameraInfo and its extrinsic from the log's tf (``base_frame → optical frame``), streams the
 images through `lasermap_cli.colour.Colourizer` and writes the cloud with RGB (LAS point
