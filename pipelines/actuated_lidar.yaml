@@ -11,4 +11,6 @@ stages:
   export:
     # the final cloud of this pipeline is the calibrated unwound cloud
     robot_height: 1.0
-    dynamic_removal: true  # people out of the navigation map (and a point per cell suffices)
+    # no dynamic removal here (backpack has it): this cloud is not refined and its floor is
+    # 10-15 cm thick, so one band point per cell would turn the floor's spread into obstacles
+    # (tiny actuated survey: navigation map precision 0.24 with 2 points, 0.18 with 1)

@@ -62,7 +62,8 @@ def export_map(
     dynamic_removal: bool | None = typer.Option(
         None,
         "--dynamic-removal/--no-dynamic-removal",
-        help="Drop points that other passes saw as free space (people walking by); needs the trajectory.",
+        help="Drop points that other passes saw as free space (people walking by); needs the "
+        "trajectory. The navigation map then takes one band point per cell as an obstacle.",
     ),
     occupancy: bool | None = typer.Option(
         None,
