@@ -11,17 +11,15 @@ result is exactly the set of cells the segment passes through (cell units: the g
 cases: a corner touched within ~1e-10 of a cell is skipped, and a segment that starts exactly
 on a grid line and moves towards lower coordinates starts in the lower cell.
 
-Cost is linear in the number of visited cells (≈ 9 M cells/s on one core in batches of 1 M).
-Consumers that only count or mark cells walk the segments one by one instead, compiled
-(`walk_cells_2d`, `walk_cells_3d`: the same cells, about 150 M cells/s in 2D, no cell list in
-memory).
+Cost is linear in the number of visited cells (≈ 9 M cells/s on one core). The maps count or
+mark cells, so they walk the segments one by one instead, compiled (`walk_cells_2d`,
+`walk_cells_3d`: the same cells, about 150 M cells/s in 2D, no cell list in memory);
+`segment_cells` is the exact reference the tests hold those walks to.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
-from collections.abc import Iterator
 
 import numpy as np
 from numba import njit
@@ -31,7 +29,6 @@ __all__ = [
     "cells_bound_2d",
     "cells_bound_3d",
     "segment_cells",
-    "segment_cells_batched",
     "walk_cells_2d",
     "walk_cells_3d",
 ]
@@ -119,25 +116,6 @@ def segment_cells(starts: F64, ends: F64) -> tuple[I64, I64, NDArray[np.bool_]]:
         order = np.argsort(seg, kind="stable")
         seg, cells, last = seg[order], cells[order], last[order]
     return seg, cells, last
-
-
-def segment_cells_batched(
-    starts: F64, ends: F64, *, max_cells: int = 1_000_000
-) -> Iterator[tuple[int, I64, I64, NDArray[np.bool_]]]:
-    """`segment_cells` over batches of segments holding about ``max_cells`` cells each.
-
-    Yields ``(offset, segment, cells, last)`` with ``segment`` relative to ``offset``.
-    """
-    starts = np.asarray(starts, np.float64)
-    ends = np.asarray(ends, np.float64)
-    if len(starts) == 0:
-        return
-    lengths = np.abs(ends - starts).sum(axis=1) + 1.0 + starts.shape[1]
-    bounds = np.searchsorted(np.cumsum(lengths), np.arange(max_cells, lengths.sum(), max_cells))
-    edges = np.unique(np.concatenate([[0], bounds, [len(starts)]]))
-    for a, b in itertools.pairwise(edges):
-        seg, cells, last = segment_cells(starts[a:b], ends[a:b])
-        yield int(a), seg, cells, last
 
 
 @njit(cache=True, nogil=True)

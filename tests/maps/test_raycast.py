@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lasermap_cli.maps.raycast import segment_cells, segment_cells_batched
+from lasermap_cli.maps.raycast import (
+    cells_bound_2d,
+    cells_bound_3d,
+    segment_cells,
+    walk_cells_2d,
+    walk_cells_3d,
+)
 
 
 def sampled_cells(start: np.ndarray, end: np.ndarray) -> list[tuple[int, ...]]:
@@ -36,16 +42,21 @@ def test_axis_aligned_and_diagonal_counts() -> None:
     assert len(cells) == 11  # 5 x-lines + 5 y-lines crossed + the start cell
 
 
-def test_batches_give_the_same_cells() -> None:
-    rng = np.random.default_rng(5)
-    starts = rng.uniform(0, 50, (3000, 2))
-    ends = starts + rng.uniform(-20, 20, (3000, 2))
-    seg, cells, last = segment_cells(starts, ends)
-    parts = [
-        (seg_b + off, cells_b, last_b)
-        for off, seg_b, cells_b, last_b in segment_cells_batched(starts, ends, max_cells=5000)
-    ]
-    assert len(parts) > 5
-    assert np.array_equal(np.concatenate([p[0] for p in parts]), seg)
-    assert np.array_equal(np.concatenate([p[1] for p in parts]), cells)
-    assert np.array_equal(np.concatenate([p[2] for p in parts]), last)
+@pytest.mark.parametrize("dims", [2, 3])
+def test_the_compiled_walks_visit_the_same_cells(dims: int) -> None:
+    """`walk_cells_2d` / `walk_cells_3d` (one segment at a time, compiled) against the exact
+    sort-based traversal, for random segments, axis-aligned ones and a zero-length one."""
+    rng = np.random.default_rng(10 + dims)
+    starts = rng.uniform(-8, 8, (400, dims))
+    ends = starts + rng.uniform(-12, 12, (400, dims))
+    ends[:50, 1] = starts[:50, 1]  # along the grid planes
+    ends[50] = starts[50]
+    seg, cells, _ = segment_cells(starts, ends)
+    bound = (cells_bound_2d if dims == 2 else cells_bound_3d)(starts, ends)
+    buffer = np.empty((bound, dims), np.int64)
+    for i in range(len(starts)):
+        if dims == 2:
+            n = walk_cells_2d(*starts[i], *ends[i], buffer)
+        else:
+            n = walk_cells_3d(*starts[i], *ends[i], buffer)
+        assert np.array_equal(buffer[:n], cells[seg == i]), i
