@@ -10,6 +10,7 @@ chunk_points: 2000000    # points converted and written per chunk (bounds the ex
 # --- filters, applied in this order: crop, dynamic removal, outliers, voxel
 crop: null               # [xmin, ymin, zmin, xmax, ymax, zmax] in m keeps the points inside; null: all
 dynamic_removal: false   # drop points in voxels that other passes saw through (people walking by)
+dynamic_action: drop     # drop: out of the cloud; classify: kept with LAS classification 64 (out of the maps either way)
 dynamic_voxel: 0.2       # voxel edge of the dynamic test, m
 dynamic_min_time_gap: 2.0  # a ray through a voxel counts when this far outside its hit times, s
 dynamic_ray_margin: 0.3  # rays stop this short of their own point (grazing rays near surfaces), m

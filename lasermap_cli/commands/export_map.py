@@ -65,6 +65,12 @@ def export_map(
         help="Drop points that other passes saw as free space (people walking by); needs the "
         "trajectory. The navigation map then takes one band point per cell as an obstacle.",
     ),
+    dynamic_action: str | None = typer.Option(
+        None,
+        "--dynamic-action",
+        help="With --dynamic-removal: drop the points (default) or classify them "
+        "(kept with LAS classification 64, left out of the maps).",
+    ),
     occupancy: bool | None = typer.Option(
         None,
         "--occupancy/--no-occupancy",
@@ -200,6 +206,7 @@ def export_map(
         remove_outliers=remove_outliers,
         fields=field_list,
         dynamic_removal=dynamic_removal,
+        dynamic_action=dynamic_action,
         occupancy=occupancy,
         occupancy_resolution=resolution,
         robot_height=robot_height,

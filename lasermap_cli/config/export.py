@@ -14,6 +14,11 @@ CloudFormat = Literal["laz", "las", "ply", "pcd", "e57"]
 CloudField = Literal["intensity", "time", "slice", "beam"]
 
 
+#: LAS classification of the points dynamic removal keeps with ``dynamic_action: classify``: the
+#: first of the user-definable classes (64-255, LAS 1.4 R15 table 17), read as "dynamic (people)"
+DYNAMIC_CLASS = 64
+
+
 class ExportConfig(StageConfig):
     """Cloud file format and fields, filters, dynamic-point removal and the navigation map."""
 
@@ -28,6 +33,12 @@ class ExportConfig(StageConfig):
         None, description="keep points in xmin, ymin, zmin, xmax, ymax, zmax (m); null: all"
     )
     dynamic_removal: bool = Field(False, description="drop points that other passes saw as free")
+    dynamic_action: Literal["drop", "classify"] = Field(
+        "drop",
+        description="what dynamic removal does to the written cloud: drop the points, or keep "
+        f"them with classification {DYNAMIC_CLASS} (a LAS user class); the maps leave them out "
+        "either way",
+    )
     dynamic_voxel: float = Field(0.2, gt=0, description="voxel of the dynamic test, m")
     dynamic_min_time_gap: float = Field(
         2.0, ge=0, description="a pass-through counts when this far outside the hit times, s"

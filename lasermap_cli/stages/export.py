@@ -1,7 +1,9 @@
 """Stage export: a survey's cloud (or any cloud file) to LAS/LAZ, PLY, PCD or E57, with
 optional filters, dynamic-point removal, the navigation map, the floor and ceiling grids, the
 3D occupancy grid and a KITTI/TUM trajectory; the pipeline's export stage writes the
-navigation map (``occupancy.pgm/.yaml/.png``).
+navigation map (``occupancy.pgm/.yaml/.png``). Dynamic removal drops the points other passes saw
+through, or (``dynamic_action: classify``) keeps them in the written cloud with classification
+`DYNAMIC_CLASS`; the maps never see them.
 
 The 3D occupancy grid is built first, in its own pass over the cloud file chunk by chunk
 (memory: the chunk and the voxel grid, not the cloud); it does not see the export's filters.
@@ -20,7 +22,7 @@ from numpy.typing import NDArray
 
 from lasermap_cli.cloud import Cloud
 from lasermap_cli.config.base import params_from
-from lasermap_cli.config.export import ExportConfig
+from lasermap_cli.config.export import DYNAMIC_CLASS, ExportConfig
 from lasermap_cli.errors import ExportError, InputError
 from lasermap_cli.geometry.origins import sensor_origins
 from lasermap_cli.geometry.trajectory import Trajectory
@@ -165,8 +167,15 @@ def export(
                 progress=advance,
             )
         del origins
-        select(~result.dynamic)
-        counts["dynamic_removed"] = int(result.dynamic.sum())
+        if config.dynamic_action == "classify":  # kept, labelled, and out of the maps below
+            labels = np.asarray(extras.get("classification", np.zeros(len(cloud))), np.uint8)
+            extras["classification"] = np.where(result.dynamic, DYNAMIC_CLASS, labels).astype(
+                np.uint8
+            )
+            counts["dynamic_classified"] = int(result.dynamic.sum())
+        else:
+            select(~result.dynamic)
+            counts["dynamic_removed"] = int(result.dynamic.sum())
         counts["dynamic_voxels"] = result.voxels_dynamic
         counts["dynamic_rays"] = result.rays_cast
     if config.remove_outliers and len(cloud):
@@ -195,6 +204,8 @@ def export(
     else:
         summary["output"] = None
     summary["counts"] = counts
+    if config.dynamic_removal and config.dynamic_action == "classify":  # the maps: static only
+        cloud = cloud.select(extras["classification"] != DYNAMIC_CLASS)
     if config.occupancy:
         summary["occupancy"] = _write_occupancy(
             cloud, config, poses, occupancy_stem or out_dir / "occupancy", warnings

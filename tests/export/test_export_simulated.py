@@ -174,3 +174,36 @@ def test_export_survey_folder_pcd_and_tum(
     assert np.abs(pcd.point.positions.numpy() - source.xyz).max() < 1e-4
     assert np.array_equal(pcd.point["time"].numpy()[:, 0], source.time)
     assert "slice" not in pcd.point
+
+
+def test_dynamic_points_can_be_kept_classified_and_out_of_the_maps(
+    survey: SimulatedSurvey, survey_out: Path, tmp_path: Path
+) -> None:
+    """``--dynamic-action classify`` writes every point, the dynamic ones with classification
+    64, and draws the same navigation map as dropping them does."""
+    import shutil
+
+    import laspy
+
+    maps = {}
+    for action in ("drop", "classify"):
+        folder = tmp_path / action
+        shutil.copytree(survey_out, folder)
+        out = folder / "all.las"
+        args = ["-q", "export-map", str(folder), "-o", str(out), "--occupancy"]
+        assert exit_code([*args, "--dynamic-removal", "--dynamic-action", action]) == 0
+        counts = json.loads((folder / "report.json").read_text())["export"]["counts"]
+        maps[action] = read_map_server(folder / "occupancy.yaml").data
+        las = laspy.read(out)
+        if action == "drop":
+            assert len(las.points) == counts["input_points"] - counts["dynamic_removed"]
+            continue
+        assert len(las.points) == counts["input_points"]
+        dynamic = np.asarray(las.classification) == 64
+        assert dynamic.sum() == counts["dynamic_classified"] > 100
+        d = mesh_distance(survey, np.column_stack([las.x, las.y, las.z]))
+        # as dropping does (test_export_survey_folder): most people go, the scene stays
+        assert dynamic[d > 0.15].mean() >= 0.4
+        assert dynamic[d < 0.05].mean() <= 0.01
+        assert (np.asarray(las.classification)[~dynamic] == 0).all()
+    assert np.array_equal(maps["drop"], maps["classify"])
