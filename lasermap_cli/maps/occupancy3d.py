@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from lasermap_cli.maps.raycast import walk_cells_3d
+from lasermap_cli.maps.raycast import cells_bound_3d, walk_cells_3d
 
 __all__ = [
     "FREE",
@@ -108,13 +108,15 @@ class VoxelAccumulator:
         res = float(self.params.resolution)
         g0 = (np.asarray(origins, np.float64).reshape(-1, 3) - self.origin) / res
         g1 = (np.asarray(points, np.float64).reshape(-1, 3) - self.origin) / res
+        # a ray longer than max_range is cut there: it ends in open space, unseen (no hit)
+        d = g1 - g0
+        length = np.sqrt((d * d).sum(axis=1))
+        max_range = self.params.max_range / res
+        hit = length <= max_range
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scale = np.where(hit, 1.0, max_range / length)
         _cast(
-            g0,
-            g1,
-            self.params.max_range / res,
-            self.params.free_margin / res,
-            self.hits,
-            self.misses,
+            g0, g0 + d * scale[:, None], hit, self.params.free_margin / res, self.hits, self.misses
         )
         self.rays += len(g0)
 
@@ -145,31 +147,26 @@ def _bump(counts: NDArray[np.uint16], i: int, j: int, k: int) -> None:
 def _cast(
     g0: F64,
     g1: F64,
-    max_range: float,
+    hit: NDArray[np.bool_],
     margin: float,
     hits: NDArray[np.uint16],
     misses: NDArray[np.uint16],
 ) -> None:
-    """Every ray (voxel units) walked voxel by voxel (`walk_cells_3d`): misses in the voxels it
-    enters before ``length − margin``, a hit in its end voxel; a ray longer than ``max_range``
-    is cut there and counts misses to its end, no hit."""
-    cells = np.empty((_bound(g0, g1, max_range), 3), np.int64)
+    """Every ray (voxel units) walked voxel by voxel (`walk_cells_3d`): a ray that ``hit``
+    counts misses in the voxels it enters before ``length − margin`` and a hit in its end
+    voxel; a ray cut at the maximum range counts misses to its end."""
+    cells = np.empty((cells_bound_3d(g0, g1), 3), np.int64)
     for r in range(len(g0)):
         x0, y0, z0 = g0[r, 0], g0[r, 1], g0[r, 2]
         dx, dy, dz = g1[r, 0] - x0, g1[r, 1] - y0, g1[r, 2] - z0
         length = math.sqrt(dx * dx + dy * dy + dz * dz)
         if not (math.isfinite(length) and math.isfinite(x0 + y0 + z0)) or length <= 0.0:
             continue
-        hit = length <= max_range
-        if not hit:  # cut the ray: it ends in open space, unseen
-            s = max_range / length
-            dx, dy, dz = dx * s, dy * s, dz * s
-            length = max_range
-        n = walk_cells_3d(x0, y0, z0, x0 + dx, y0 + dy, z0 + dz, cells)
+        n = walk_cells_3d(x0, y0, z0, g1[r, 0], g1[r, 1], g1[r, 2], cells)
         if n == 0:
             continue
         stop = n  # a cut ray: every voxel it passes is seen free
-        if hit:
+        if hit[r]:
             t_stop = (length - margin) / length
             stop = n - 1 if t_stop > 0.0 else 0
             if t_stop > 0.0:  # misses up to the voxel holding the stop point (entered before)
@@ -183,23 +180,6 @@ def _cast(
             _bump(hits, cells[n - 1, 0], cells[n - 1, 1], cells[n - 1, 2])
         for k in range(stop):
             _bump(misses, cells[k, 0], cells[k, 1], cells[k, 2])
-
-
-@njit(cache=True, nogil=True)
-def _bound(g0: F64, g1: F64, max_range: float) -> int:
-    """`cells_bound_3d` of the rays after the cut at ``max_range``."""
-    most = 1
-    for r in range(len(g0)):
-        d = g1[r] - g0[r]
-        length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-        if not math.isfinite(length + g0[r, 0] + g0[r, 1] + g0[r, 2]):
-            continue
-        scale = min(1.0, max_range / length) if length > 0 else 1.0
-        n = 1
-        for axis in range(3):
-            n += abs(math.floor(g0[r, axis] + d[axis] * scale) - math.floor(g0[r, axis]))
-        most = max(most, n)
-    return most
 
 
 def voxel_agreement(
