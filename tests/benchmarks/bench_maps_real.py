@@ -39,11 +39,8 @@ def main() -> None:
     cases = []
     for name in LOGS:
         path = args.data / f"{name}-corrected.log.gz"
-        row = {
-            "log": path.name,
-            "misses_to_the_hit": half_maps(path, 0.0),
-            "misses_stop_a_cell_short": half_maps(path, None),
-        }
+        old, new = half_maps(path, (0.0, None))
+        row = {"log": path.name, "misses_to_the_hit": old, "misses_stop_a_cell_short": new}
         cases.append(row)
         print(json.dumps(row), flush=True)
     result = {

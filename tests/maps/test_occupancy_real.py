@@ -18,8 +18,7 @@ pytestmark = pytest.mark.skipif(
 
 
 def test_the_halves_of_a_real_walk_agree_more_when_misses_stop_short_of_the_wall() -> None:
-    old = half_maps(LOG, 0.0)
-    new = half_maps(LOG, None)
+    old, new = half_maps(LOG, (0.0, None))
     for key in ("recall_seen_first_vs_second", "recall_seen_second_vs_first"):
         assert new[key] >= old[key] + 0.02, (key, old[key], new[key])  # walls kept
     for key in ("precision_first_vs_second", "precision_second_vs_first"):
