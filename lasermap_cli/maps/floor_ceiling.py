@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from lasermap_cli.geometry.bounds import column_max, column_min
 from lasermap_cli.maps.navigation import estimate_floor_height
 
 __all__ = ["FloorCeiling", "FloorCeilingParams", "floor_ceiling", "grow_floor"]
@@ -70,8 +71,8 @@ def floor_ceiling(
     xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
     res = float(params.resolution)
     if bounds is None:
-        lo = xyz[:, :2].min(axis=0) - margin
-        hi = xyz[:, :2].max(axis=0) + margin
+        lo = column_min(xyz[:, :2]) - margin
+        hi = column_max(xyz[:, :2]) + margin
     else:
         lo, hi = np.array(bounds[:2], float), np.array(bounds[2:], float)
     origin = np.floor(lo / res) * res

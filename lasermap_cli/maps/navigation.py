@@ -32,6 +32,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from lasermap_cli.geometry.bounds import column_max, column_min
 from lasermap_cli.maps.raycast import cells_bound_2d, walk_cells_2d
 
 __all__ = ["NavigationMap", "NavigationParams", "estimate_floor_height", "navigation_map"]
@@ -74,8 +75,8 @@ def _cell_index(
     xy: F64, resolution: float, bounds: tuple[float, float, float, float] | None, margin: float
 ) -> tuple[NDArray[np.int64], NDArray[np.int64], F64, int, int]:
     if bounds is None:
-        lo = xy.min(axis=0) - margin
-        hi = xy.max(axis=0) + margin
+        lo = column_min(xy) - margin
+        hi = column_max(xy) + margin
     else:
         lo, hi = np.array(bounds[:2], float), np.array(bounds[2:], float)
     origin = np.floor(lo / resolution) * resolution
@@ -89,12 +90,19 @@ def estimate_floor_height(xyz: F64, *, resolution: float = 0.25, bin_size: float
     if len(xyz) == 0:
         return 0.0
     ij = np.floor(xyz[:, :2] / resolution).astype(np.int64)
-    ij -= ij.min(axis=0)
-    key = ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1]
-    order = np.argsort(key, kind="stable")
-    key_sorted = key[order]
-    starts = np.flatnonzero(np.r_[True, key_sorted[1:] != key_sorted[:-1]])
-    minima = np.minimum.reduceat(xyz[order, 2], starts)
+    ij -= column_min(ij)
+    columns = int(ij[:, 1].max()) + 1
+    key = ij[:, 0] * columns + ij[:, 1]
+    cells = (int(ij[:, 0].max()) + 1) * columns
+    if cells <= 50_000_000:  # a table of cells: linear time (the sort took 1.8 s on 14.5 M)
+        lowest = np.full(cells, np.inf)
+        np.minimum.at(lowest, key, xyz[:, 2])
+        minima = lowest[np.isfinite(lowest)]
+    else:
+        order = np.argsort(key, kind="stable")
+        key_sorted = key[order]
+        starts = np.flatnonzero(np.r_[True, key_sorted[1:] != key_sorted[:-1]])
+        minima = np.minimum.reduceat(xyz[order, 2], starts)
     lo = float(minima.min())
     bins = np.floor((minima - lo) / bin_size).astype(np.int64)
     counts = np.bincount(bins)

@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from lasermap_cli.geometry.bounds import column_max, column_min
+
 __all__ = [
     "nearest_section",
     "section_representatives",
@@ -33,12 +35,12 @@ def voxel_subsample(points: F64, groups: I64, voxel: float, origin: F64 | None =
     a survey be sampled in pieces of whole groups with the same result as at once."""
     if len(points) == 0:
         return np.zeros(0, np.int64)
-    scaled = (points - (points.min(axis=0) if origin is None else origin)) / voxel
+    scaled = (points - (column_min(points) if origin is None else origin)) / voxel
     cells = np.floor(scaled).astype(np.int64)
     offset = scaled - cells - 0.5
     del scaled
-    cells -= cells.min(axis=0)
-    span = cells.max(axis=0) + 1
+    cells -= column_min(cells)
+    span = column_max(cells) + 1
     key = ((groups.astype(np.int64) * span[0] + cells[:, 0]) * span[1] + cells[:, 1]) * span[
         2
     ] + cells[:, 2]

@@ -45,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lasermap_cli.errors import StageError
+from lasermap_cli.geometry.bounds import column_min
 from lasermap_cli.semirigid.coarse import CoarseResult, coarse_register
 from lasermap_cli.semirigid.consistent import lum_links
 from lasermap_cli.semirigid.gait import GaitPrior, estimate_step_frequency
@@ -218,7 +219,7 @@ def _samples(
     origin = np.full(3, np.inf)
     for lo, hi in itertools.pairwise(cuts):
         world = interpolate_points(node_times, R0, t0, times[lo:hi], points_base[lo:hi])
-        origin = np.minimum(origin, world.min(axis=0))
+        origin = np.minimum(origin, column_min(world))
     plans = [
         (sections, params.section_voxel, params.section_iterations > 0),
         (nodes, params.semirigid_voxel, True),

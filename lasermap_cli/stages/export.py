@@ -24,6 +24,7 @@ from lasermap_cli.cloud import Cloud
 from lasermap_cli.config.base import params_from
 from lasermap_cli.config.export import DYNAMIC_CLASS, ExportConfig
 from lasermap_cli.errors import ExportError, InputError
+from lasermap_cli.geometry.bounds import column_max, column_min
 from lasermap_cli.geometry.origins import sensor_origins
 from lasermap_cli.geometry.trajectory import Trajectory
 from lasermap_cli.io.atomic import atomic_path, staged_outputs
@@ -347,8 +348,8 @@ def _write_occupancy3d(
     for xyz, _ in read_point_chunks(cloud_path, config.chunk_points):
         ok = np.all(np.isfinite(xyz), axis=1)
         if ok.any():
-            seen_lo = np.minimum(seen_lo, xyz[ok].min(axis=0))
-            seen_hi = np.maximum(seen_hi, xyz[ok].max(axis=0))
+            seen_lo = np.minimum(seen_lo, column_min(xyz[ok]))
+            seen_hi = np.maximum(seen_hi, column_max(xyz[ok]))
         total += len(xyz)
     if total == 0 or not np.all(np.isfinite(seen_lo)):
         raise ExportError(f"{cloud_path} holds no points: no 3D occupancy")
@@ -419,8 +420,8 @@ def _write_floor_ceiling(
 
 
 def _bounds(xyz: F64) -> tuple[float, float, float, float]:
-    lo = xyz[:, :2].min(axis=0) - 0.5
-    hi = xyz[:, :2].max(axis=0) + 0.5
+    lo = column_min(xyz[:, :2]) - 0.5
+    hi = column_max(xyz[:, :2]) + 0.5
     return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
 
 

@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from lasermap_cli.cloud import Cloud
 from lasermap_cli.errors import ExportError, InputError
+from lasermap_cli.geometry.bounds import column_max, column_min
 from lasermap_cli.io.clouds.base import (
     RGB,
     ChunkWriter,
@@ -174,8 +175,8 @@ class _LasChunks:
 
 def _scale_offset(xyz: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """`LAS_SCALE` (widened where needed) and floor(min) per axis."""
-    lo = xyz.min(axis=0)
-    hi = xyz.max(axis=0)
+    lo = column_min(xyz)
+    hi = column_max(xyz)
     offsets = np.floor(lo)
     scales = np.full(3, LAS_SCALE)
     # widen the scale by decades where the extent would overflow int32 (> 214 km at 0.1 mm)
