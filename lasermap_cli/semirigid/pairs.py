@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from lasermap_cli.geometry.eigen3 import symmetric3_eigen
+from lasermap_cli.geometry.hashgrid import cell_keys
 
 __all__ = ["closest_pairs", "estimate_normals", "neighbourhoods", "time_blocks"]
 
@@ -34,25 +35,6 @@ def time_blocks(times: F64, length: float) -> I64:
     if len(times) == 0:
         return np.zeros(0, np.int64)
     return np.floor((times - times.min()) / max(length, 1e-9)).astype(np.int64)
-
-
-def _cell_keys(points: F64, cell: float) -> tuple[I64, I64]:
-    """Per point the key of its cube of side ``cell`` (x-major, z fastest), and the grid's
-    (ny, nz) spans, one cell of margin on each side so that neighbour keys never wrap."""
-    lo = points.min(axis=0)
-    span = np.floor((points.max(axis=0) - lo) / cell).astype(np.int64) + 3
-    return _keys(points, lo, span, cell), span[1:]
-
-
-@njit(cache=True)
-def _keys(points: F64, lo: F64, span: I64, cell: float) -> I64:
-    keys = np.empty(len(points), np.int64)
-    for i in range(len(points)):
-        cx = np.int64((points[i, 0] - lo[0]) / cell) + 1
-        cy = np.int64((points[i, 1] - lo[1]) / cell) + 1
-        cz = np.int64((points[i, 2] - lo[2]) / cell) + 1
-        keys[i] = (cx * span[1] + cy) * span[2] + cz
-    return keys
 
 
 @njit(cache=True, parallel=True)
@@ -108,7 +90,7 @@ def closest_pairs(
     if n < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
     points = np.ascontiguousarray(points, np.float64)
-    keys, span = _cell_keys(points, max(float(max_distance), 1e-9))
+    keys, span = cell_keys(points, max(float(max_distance), 1e-9))
     order = np.argsort(keys, kind="stable")
     previous = numba.get_num_threads()
     if workers > 0:
@@ -144,25 +126,46 @@ def neighbourhoods(points: F64, groups: I64, *, neighbours: int = 10, workers: i
     return index
 
 
+@njit(cache=True, parallel=True)
+def _covariances(points: F64, neighbourhood: I64) -> tuple[F64, F64, F64, F64, F64, F64]:
+    """The six entries (xx, yy, zz, xy, xz, yz) of each neighbourhood's covariance (sums of
+    squared deviations from its mean), about the first neighbour so the sums stay small."""
+    n, k = neighbourhood.shape
+    out = np.zeros((6, n))
+    for i in prange(n):
+        first = neighbourhood[i, 0]
+        ox, oy, oz = points[first, 0], points[first, 1], points[first, 2]
+        sx = sy = sz = sxx = syy = szz = sxy = sxz = syz = 0.0
+        for m in range(k):
+            j = neighbourhood[i, m]
+            x, y, z = points[j, 0] - ox, points[j, 1] - oy, points[j, 2] - oz
+            sx += x
+            sy += y
+            sz += z
+            sxx += x * x
+            syy += y * y
+            szz += z * z
+            sxy += x * y
+            sxz += x * z
+            syz += y * z
+        out[0, i] = sxx - sx * sx / k
+        out[1, i] = syy - sy * sy / k
+        out[2, i] = szz - sz * sz / k
+        out[3, i] = sxy - sx * sy / k
+        out[4, i] = sxz - sx * sz / k
+        out[5, i] = syz - sy * sz / k
+    return out[0], out[1], out[2], out[3], out[4], out[5]
+
+
 def estimate_normals(points: F64, neighbourhood: I64) -> tuple[F64, F64]:
     """Unit normals and planarity ``(λ₂ − λ₃)/λ₁`` (eigenvalues λ₁ ≥ λ₂ ≥ λ₃ of the
     neighbourhood's covariance; 1 = a flat patch, 0 = a line or a blob — a line of points, such
     as one scan line, would give any normal about itself) from the points ``neighbourhood``
-    (n, k) indexes. The covariances in single precision (µm at 100 m from the centre: ample
-    for a normal, half the memory traffic), their eigen-decomposition in closed form
-    (`symmetric3_eigen`)."""
-    local = np.ascontiguousarray((points - points.mean(axis=0)).T, dtype=np.float32)
-    nb = local[:, neighbourhood]  # (3, n, k): each coordinate contiguous
-    k = neighbourhood.shape[1]
-    nb -= (np.einsum("cnk->cn", nb) / k)[..., None]  # einsum: a fast sum over a short axis
-    x, y, z = nb
+    (n, k) indexes. The covariances compiled, points in parallel (`_covariances`: the array
+    version gathered a (3, n, k) copy per call, 1.3 s of each paper-survey iteration), their
+    eigen-decomposition in closed form (`symmetric3_eigen`)."""
     values, normals = symmetric3_eigen(
-        np.einsum("nk,nk->n", x, x),
-        np.einsum("nk,nk->n", y, y),
-        np.einsum("nk,nk->n", z, z),
-        np.einsum("nk,nk->n", x, y),
-        np.einsum("nk,nk->n", x, z),
-        np.einsum("nk,nk->n", y, z),
+        *_covariances(np.ascontiguousarray(points, np.float64), np.ascontiguousarray(neighbourhood))
     )
     planarity = (values[:, 1] - values[:, 0]) / np.maximum(values[:, 2], 1e-30)
     return normals, planarity

@@ -22,25 +22,9 @@ __all__ = [
     "correction_steps",
     "interpolate_points",
     "node_interval",
-    "rotate_by_rotvec",
 ]
 
 F64 = NDArray[np.float64]
-
-
-def rotate_by_rotvec(rotvec: F64, vectors: F64) -> F64:
-    """Rotate each row of ``vectors`` by the matching rotation vector (Rodrigues' formula)."""
-    angle = np.linalg.norm(rotvec, axis=1)
-    small = angle < 1e-12
-    safe = np.where(small, 1.0, angle)
-    axis = rotvec / safe[:, None]
-    cos = np.cos(angle)[:, None]
-    sin = np.sin(angle)[:, None]
-    cross = np.cross(axis, vectors)
-    dot = np.einsum("ij,ij->i", axis, vectors)[:, None]
-    out = vectors * cos + cross * sin + axis * dot * (1.0 - cos)
-    out[small] = vectors[small] + np.cross(rotvec[small], vectors[small])
-    return out
 
 
 def node_interval(node_times: F64, times: F64) -> tuple[NDArray[np.intp], F64]:
@@ -54,26 +38,58 @@ def node_interval(node_times: F64, times: F64) -> tuple[NDArray[np.intp], F64]:
     return i, np.clip(alpha, 0.0, 1.0)
 
 
-def interpolate_points(
-    node_times: F64, R: F64, t: F64, times: F64, points_base: F64, *, chunk: int = 2_000_000
-) -> F64:
+@njit(cache=True, parallel=True)
+def _interpolate(
+    R: F64, t: F64, steps: F64, lo: NDArray[np.intp], alpha: F64, points: F64, out: F64
+) -> None:
+    """`interpolate_points`' per-point work: Rodrigues' rotation by ``α · steps[lo]``, then
+    ``R[lo]`` and the blended translation, into ``out``."""
+    last = len(t) - 1
+    for k in prange(len(points)):
+        i = lo[k]
+        a = alpha[k]
+        wx, wy, wz = a * steps[i, 0], a * steps[i, 1], a * steps[i, 2]
+        px, py, pz = points[k, 0], points[k, 1], points[k, 2]
+        angle = np.sqrt(wx * wx + wy * wy + wz * wz)
+        if angle < 1e-12:  # first order: p + ω × p
+            qx = px + (wy * pz - wz * py)
+            qy = py + (wz * px - wx * pz)
+            qz = pz + (wx * py - wy * px)
+        else:
+            ux, uy, uz = wx / angle, wy / angle, wz / angle
+            c, s = np.cos(angle), np.sin(angle)
+            d = (ux * px + uy * py + uz * pz) * (1.0 - c)
+            qx = px * c + (uy * pz - uz * py) * s + ux * d
+            qy = py * c + (uz * px - ux * pz) * s + uy * d
+            qz = pz * c + (ux * py - uy * px) * s + uz * d
+        j = min(i + 1, last)
+        for r in range(3):
+            origin = t[i, r] + a * (t[j, r] - t[i, r])
+            out[k, r] = R[i, r, 0] * qx + R[i, r, 1] * qy + R[i, r, 2] * qz + origin
+
+
+def interpolate_points(node_times: F64, R: F64, t: F64, times: F64, points_base: F64) -> F64:
     """Map points ``T_map_base(time) · p_base``, the pose interpolated between the two nodes
-    around each point's own time (Slerp + linear; clamped outside the node times)."""
-    out = np.empty_like(points_base, dtype=np.float64)
+    around each point's own time (Slerp + linear; clamped outside the node times). Compiled,
+    points in parallel: the array version's temporaries (gathered rotations, cross products)
+    made placing the paper survey's 14.6 M points cost ≈6 s, twice per refine."""
     if len(R) > 1:
         steps = Rotation.from_matrix(np.einsum("nji,njk->nik", R[:-1], R[1:])).as_rotvec()
     else:
         steps = np.zeros((1, 3))
-    for lo in range(0, len(times), chunk):
-        hi = min(lo + chunk, len(times))
-        i, alpha = node_interval(node_times, times[lo:hi])
-        if len(R) > 1:
-            local = rotate_by_rotvec(steps[i] * alpha[:, None], points_base[lo:hi])
-            origin = t[i] + alpha[:, None] * (t[np.minimum(i + 1, len(t) - 1)] - t[i])
-        else:
-            local = points_base[lo:hi]
-            origin = np.repeat(t[:1], hi - lo, axis=0)
-        out[lo:hi] = np.einsum("nij,nj->ni", R[i], local) + origin
+    lo, alpha = node_interval(node_times, times)
+    if len(R) == 1:
+        alpha = np.zeros(len(times))
+    out = np.empty((len(times), 3))
+    _interpolate(
+        np.ascontiguousarray(R, np.float64),
+        np.ascontiguousarray(t, np.float64),
+        np.ascontiguousarray(steps, np.float64),
+        np.ascontiguousarray(lo, np.intp),
+        np.ascontiguousarray(alpha, np.float64),
+        np.ascontiguousarray(points_base, np.float64),
+        out,
+    )
     return out
 
 

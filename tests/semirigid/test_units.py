@@ -218,6 +218,25 @@ def test_interpolation_and_steps() -> None:
     assert d.shape == (2, 6) and np.all(d == 0)
 
 
+def test_interpolation_is_slerp_between_the_poses_around_each_time() -> None:
+    from scipy.spatial.transform import Rotation, Slerp
+
+    rng = np.random.default_rng(4)
+    times = np.cumsum(rng.uniform(0.01, 0.05, 40))
+    rot = Rotation.from_rotvec(np.cumsum(rng.normal(0, 0.2, (40, 3)), axis=0))
+    t = np.cumsum(rng.normal(0, 0.1, (40, 3)), axis=0)
+    at = np.concatenate([rng.uniform(times[0], times[-1], 500), [times[0] - 1, times[-1] + 1]])
+    points = rng.normal(0, 10, (len(at), 3))
+    out = interpolate_points(times, rot.as_matrix(), t, at, points)
+    clamped = np.clip(at, times[0], times[-1])
+    want = Slerp(times, rot)(clamped).apply(points)
+    for k in range(3):
+        want[:, k] += np.interp(clamped, times, t[:, k])
+    np.testing.assert_allclose(out, want, atol=1e-9)
+    one = interpolate_points(times[:1], rot.as_matrix()[:1], t[:1], at[:3], points[:3])
+    np.testing.assert_allclose(one, rot[0].apply(points[:3]) + t[0], atol=1e-12)
+
+
 def test_refine_rejects_bad_input() -> None:
     with pytest.raises(StageError, match="at least two scanner slices"):
         refine_trajectory(
