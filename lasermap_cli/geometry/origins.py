@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit, prange
 from numpy.typing import NDArray
 
 from lasermap_cli.errors import InputError
@@ -40,7 +41,24 @@ def sensor_origins(
         )
     t0 = float(times.min())
     key = np.floor((times - t0) / step).astype(np.int64)
-    uniq, inverse = np.unique(key, return_inverse=True)
+    if int(key.max()) < 50_000_000:  # the bins in linear time (np.unique sorts every point)
+        used = np.bincount(key) > 0
+        uniq = np.flatnonzero(used)
+        inverse = (np.cumsum(used) - 1)[key]
+    else:
+        uniq, inverse = np.unique(key, return_inverse=True)
     T = trajectory.interpolate_matrices(t0 + (uniq + 0.5) * step, extrapolate=True)
     origins = (T @ np.asarray(T_base_sensor, np.float64))[:, :3, 3]
-    return np.asarray(origins[inverse.reshape(-1)], np.float64)
+    return _rows(np.ascontiguousarray(origins, np.float64), inverse.reshape(-1).astype(np.int64))
+
+
+@njit(cache=True, parallel=True)
+def _rows(table: F64, index: NDArray[np.int64]) -> F64:
+    """``table[index]`` for a (M, 3) table: numpy's row gather took 0.7 s for 14.5 M points."""
+    out = np.empty((len(index), 3))
+    for k in prange(len(index)):
+        i = index[k]
+        out[k, 0] = table[i, 0]
+        out[k, 1] = table[i, 1]
+        out[k, 2] = table[i, 2]
+    return out

@@ -6,13 +6,18 @@ Each returns the indices (or mask) of the points to keep, so every per-point att
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from queue import Queue
+from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from numpy.typing import NDArray
 
+from lasermap_cli.geometry.bounds import column_max, column_min
 from lasermap_cli.maps.raycast import cells_bound_3d, walk_cells_3d
 
 __all__ = [
@@ -35,8 +40,8 @@ def crop_mask(xyz: F64, box: tuple[float, float, float, float, float, float]) ->
 
 
 def _voxel_keys(xyz: F64, size: float) -> NDArray[np.int64]:
-    ijk = np.floor((xyz - xyz.min(axis=0)) / size).astype(np.int64)
-    dims = ijk.max(axis=0) + 1
+    ijk = np.floor((xyz - column_min(xyz)) / size).astype(np.int64)
+    dims = column_max(ijk) + 1
     return (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
 
 
@@ -127,58 +132,182 @@ def dynamic_points(
     n = len(xyz)
     if n == 0:
         return DynamicRemoval(np.zeros(0, bool), 0, 0, 0, 0)
-    lo = np.minimum(xyz.min(axis=0), origins.min(axis=0)) - voxel
-    ijk = np.floor((xyz - lo) / voxel).astype(np.int64)
-    dims = np.maximum(ijk.max(axis=0), np.floor((origins.max(axis=0) - lo) / voxel)) + 2
-    dims = dims.astype(np.int64)
-    keys = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
-    uniq, inverse, hit_count = np.unique(keys, return_inverse=True, return_counts=True)
-    inverse = inverse.reshape(-1)
+    origins = np.ascontiguousarray(origins, np.float64)
+    lo = np.minimum(column_min(xyz), column_min(origins)) - voxel
+    top = np.maximum(
+        np.floor((column_max(xyz) - lo) / voxel), np.floor((column_max(origins) - lo) / voxel)
+    )
+    dims = (top + 2).astype(np.int64)
+    keys = _voxel_keys_in(np.ascontiguousarray(xyz), lo, float(voxel), dims)
+    # voxel → index of its hit voxel: a dense table when the box is small enough (then the
+    # sorted keys come from it in linear time), else a search of the sorted keys
+    dense = np.zeros(0, np.int32)
+    if int(np.prod(dims)) <= 60_000_000:
+        seen = np.zeros(int(np.prod(dims)), bool)
+        seen[keys] = True
+        uniq = np.flatnonzero(seen)
+        del seen
+        dense = np.full(int(np.prod(dims)), -1, np.int32)
+        dense[uniq] = np.arange(len(uniq), dtype=np.int32)
+        inverse = dense[keys].astype(np.int64)
+        hit_count = np.bincount(inverse, minlength=len(uniq))
+    else:
+        uniq, inverse, hit_count = np.unique(keys, return_inverse=True, return_counts=True)
+        inverse = inverse.reshape(-1)
+    del keys
     t_min = np.full(len(uniq), np.inf)
     t_max = np.full(len(uniq), -np.inf)
     np.minimum.at(t_min, inverse, times)
     np.maximum.at(t_max, inverse, times)
     rays = np.arange(0, n, max(int(ray_step), 1))
-    vec = xyz[rays] - origins[rays]
-    dist = np.linalg.norm(vec, axis=1)
-    stop = ray_margin + ray_fraction * dist
-    keep = dist > stop + voxel
-    rays = rays[keep]
-    scale = ((dist[keep] - stop[keep]) / dist[keep])[:, None]
-    g0 = (origins[rays] - lo) / voxel
-    g1 = (origins[rays] + vec[keep] * scale - lo) / voxel
-    # voxel → index of its hit voxel: a dense table when the box is small enough, else a search
-    dense = np.zeros(0, np.int32)
-    if int(np.prod(dims)) <= 60_000_000:
-        dense = np.full(int(np.prod(dims)), -1, np.int32)
-        dense[uniq] = np.arange(len(uniq), dtype=np.int32)
-    passes = np.zeros(len(uniq), np.int64)
-    chunk = 1 << 18  # rays per call: the progress bar moves
-    traversed = 0
-    for a in range(0, len(rays), chunk):
-        b = min(a + chunk, len(rays))
-        traversed += _count_passes(
-            g0[a:b],
-            g1[a:b],
-            times[rays[a:b]],
-            dims,
-            dense,
-            uniq,
-            t_min,
-            t_max,
-            float(min_time_gap),
-            passes,
-        )
-        if progress is not None:
-            progress(b)
+    walk = _Walk(
+        xyz,
+        origins,
+        np.asarray(times, np.float64),
+        lo,
+        float(voxel),
+        ray_margin,
+        ray_fraction,
+        dims,
+        dense,
+        uniq,
+        t_min,
+        t_max,
+        float(min_time_gap),
+    )
+    passes, traversed, cast = _passes(walk, rays, progress)
     dyn_voxel = (passes >= max(int(min_passes), 1)) & (passes > ratio * hit_count)
     return DynamicRemoval(
         dynamic=dyn_voxel[inverse],
         voxels_hit=len(uniq),
         voxels_dynamic=int(dyn_voxel.sum()),
-        rays_cast=len(rays),
+        rays_cast=cast,
         cells_traversed=int(traversed),
     )
+
+
+class _Walk(NamedTuple):
+    """What every chunk of rays of `dynamic_points` walks against (voxel grid, hit voxels)."""
+
+    xyz: F64
+    origins: F64
+    times: F64
+    lo: F64
+    voxel: float
+    margin: float
+    fraction: float
+    dims: NDArray[np.int64]
+    dense: NDArray[np.int32]
+    uniq: NDArray[np.int64]
+    t_min: F64
+    t_max: F64
+    min_time_gap: float
+
+
+def _passes(
+    walk: _Walk,
+    rays: NDArray[np.int64],
+    progress: Callable[[int], None] | None,
+    *,
+    chunk: int = 1 << 18,
+) -> tuple[NDArray[np.int64], int, int]:
+    """Pass-through counts per hit voxel, the voxels visited and the rays cast: chunks of
+    ``rays`` (`_segments`, then `_count_passes`) on one thread per core (both release the GIL),
+    each thread adding into its own counts (a shared array would race), so the sum is the
+    single-threaded count exactly. The progress bar advances in ray order, from this thread."""
+    workers = max(min(os.cpu_count() or 1, -(-len(rays) // chunk)), 1)
+    counts = Queue[NDArray[np.int64]]()
+    for _ in range(workers):
+        counts.put(np.zeros(len(walk.uniq), np.int64))
+
+    def run(a: int) -> tuple[int, int]:
+        own = counts.get()
+        try:
+            g0, g1, t = _segments(
+                walk.xyz,
+                walk.origins,
+                walk.times,
+                rays[a : a + chunk],
+                walk.lo,
+                walk.voxel,
+                walk.margin,
+                walk.fraction,
+            )
+            visited = _count_passes(
+                g0,
+                g1,
+                t,
+                walk.dims,
+                walk.dense,
+                walk.uniq,
+                walk.t_min,
+                walk.t_max,
+                walk.min_time_gap,
+                own,
+            )
+            return int(visited), len(t)
+        finally:
+            counts.put(own)
+
+    traversed = cast = 0
+    starts = range(0, len(rays), chunk)
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for a, (visited, walked) in zip(starts, pool.map(run, starts), strict=True):
+            traversed += visited
+            cast += walked
+            if progress is not None:
+                progress(min(a + chunk, len(rays)))
+    total = np.zeros(len(walk.uniq), np.int64)
+    for _ in range(workers):
+        total += counts.get()
+    return total, traversed, cast
+
+
+@njit(cache=True, parallel=True)
+def _voxel_keys_in(xyz: F64, lo: F64, voxel: float, dims: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Flat voxel key of every point in the grid of corner ``lo`` and shape ``dims``."""
+    keys = np.empty(len(xyz), np.int64)
+    for k in prange(len(xyz)):
+        i = np.int64(np.floor((xyz[k, 0] - lo[0]) / voxel))
+        j = np.int64(np.floor((xyz[k, 1] - lo[1]) / voxel))
+        m = np.int64(np.floor((xyz[k, 2] - lo[2]) / voxel))
+        keys[k] = (i * dims[1] + j) * dims[2] + m
+    return keys
+
+
+@njit(cache=True, nogil=True)
+def _segments(
+    xyz: F64,
+    origins: F64,
+    times: F64,
+    rays: NDArray[np.int64],
+    lo: F64,
+    voxel: float,
+    margin: float,
+    fraction: float,
+) -> tuple[F64, F64, F64]:
+    """The walked part of each ray (voxel units): origin to ``margin + fraction × range``
+    before its point; rays too short for a voxel are left out. Returns (g0, g1, times)."""
+    g0 = np.empty((len(rays), 3))
+    g1 = np.empty((len(rays), 3))
+    t = np.empty(len(rays))
+    m = 0
+    for r in range(len(rays)):
+        k = rays[r]
+        vx = xyz[k, 0] - origins[k, 0]
+        vy = xyz[k, 1] - origins[k, 1]
+        vz = xyz[k, 2] - origins[k, 2]
+        dist = np.sqrt(vx * vx + vy * vy + vz * vz)
+        stop = margin + fraction * dist
+        if not dist > stop + voxel:
+            continue
+        scale = (dist - stop) / dist
+        for axis, v in ((0, vx), (1, vy), (2, vz)):
+            g0[m, axis] = (origins[k, axis] - lo[axis]) / voxel
+            g1[m, axis] = (origins[k, axis] + v * scale - lo[axis]) / voxel
+        t[m] = times[k]
+        m += 1
+    return g0[:m], g1[:m], t[:m]
 
 
 @njit(cache=True, nogil=True)

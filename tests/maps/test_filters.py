@@ -55,3 +55,28 @@ def test_person_walking_by_is_removed_static_scene_kept() -> None:
     assert result.dynamic[person].mean() > 0.9
     assert result.dynamic[~person].mean() < 0.01
     assert result.rays_cast == len(times) and result.voxels_dynamic > 0
+
+
+def test_the_pass_counts_do_not_depend_on_how_the_rays_are_split_over_threads() -> None:
+    """The rays are walked in chunks on a thread per core, each thread counting into its own
+    array: any chunking gives the single-chunk counts exactly."""
+    from lasermap_cli.maps import filters
+
+    rng = np.random.default_rng(7)
+    times = np.sort(rng.uniform(0, 30, 20_000))
+    sensor = np.column_stack([np.cos(times / 5), np.sin(times / 5), np.full_like(times, 1.2)])
+    points = rng.uniform(-4, 4, (len(times), 3))
+    whole = filters.dynamic_points(points, times, sensor)
+    original = filters._passes
+
+    def small_chunks(*args, **kwargs):  # type: ignore[no-untyped-def]
+        return original(*args, chunk=997)
+
+    filters._passes = small_chunks  # type: ignore[assignment]
+    try:
+        split = filters.dynamic_points(points, times, sensor)
+    finally:
+        filters._passes = original  # type: ignore[assignment]
+    assert whole.cells_traversed > 100_000 and whole.voxels_dynamic > 0
+    np.testing.assert_array_equal(whole.dynamic, split.dynamic)
+    assert (whole.cells_traversed, whole.rays_cast) == (split.cells_traversed, split.rays_cast)
