@@ -24,10 +24,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit, prange
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
+
+from lasermap_cli.geometry.bounds import column_max, column_min
+from lasermap_cli.geometry.hashgrid import cell_keys
 
 __all__ = [
+    "ball_pairs",
     "gaussian_kernel_sum",
     "kernel_sum_sq",
     "neighbour_pairs",
@@ -119,6 +123,88 @@ def voxel_time_subset(
     return np.sort(order[first]).astype(np.int64)
 
 
+def ball_pairs(
+    queries: F64, query_times: F64, refs: F64, ref_times: F64, radius: float, min_dt: float
+) -> tuple[IntArray, IntArray]:
+    """Every (query, reference) index pair within ``radius`` whose times differ by at least
+    ``min_dt``, sorted by query, then reference. A hash grid of cubes ``radius`` wide scanned
+    in compiled code, queries in parallel: the k-d trees' ``sparse_distance_matrix`` it
+    replaced ran on one core and was 28 % of the paper survey's calibration."""
+    empty = np.zeros(0, np.int64)
+    if len(queries) == 0 or len(refs) == 0:
+        return empty, empty
+    cell = max(float(radius), 1e-9)
+    both = np.concatenate([queries, refs])
+    lo, hi = column_min(both), column_max(both)
+    ref_keys, span = cell_keys(refs, cell, lo, hi)
+    query_keys, _ = cell_keys(queries, cell, lo, hi)
+    order = np.argsort(ref_keys, kind="stable")
+    args = (
+        np.ascontiguousarray(queries, np.float64),
+        np.ascontiguousarray(query_times, np.float64),
+        query_keys,
+        np.ascontiguousarray(refs, np.float64),
+        np.ascontiguousarray(ref_times, np.float64),
+        ref_keys[order],
+        order,
+        span,
+        cell * cell if radius > 0 else 0.0,
+        float(min_dt),
+    )
+    counts = _ball_scan(*args, np.zeros(0, np.int64), np.zeros(0, np.int64))
+    starts = np.zeros(len(queries) + 1, np.int64)
+    np.cumsum(counts, out=starts[1:])
+    found = np.empty(int(starts[-1]), np.int64)
+    _ball_scan(*args, starts, found)
+    return np.repeat(np.arange(len(queries), dtype=np.int64), counts), found
+
+
+@njit(cache=True, parallel=True)
+def _ball_scan(
+    queries: F64,
+    query_times: F64,
+    query_keys: IntArray,
+    refs: F64,
+    ref_times: F64,
+    sorted_keys: IntArray,
+    order: IntArray,
+    span: IntArray,
+    r2: float,
+    min_dt: float,
+    starts: IntArray,
+    found: IntArray,
+) -> IntArray:
+    """Without ``starts``: the candidates per query. With them: each query's references into
+    ``found[starts[q]:starts[q + 1]]``, sorted. The 27 cubes around a query are nine
+    z-columns of three consecutive keys."""
+    n = len(queries)
+    counts = np.zeros(n, np.int64)
+    fill = len(starts) > 0
+    ny, nz = span[0], span[1]
+    for q in prange(n):
+        px, py, pz, pt = queries[q, 0], queries[q, 1], queries[q, 2], query_times[q]
+        at = starts[q] if fill else 0
+        c = 0
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                first = query_keys[q] + (dx * ny + dy) * nz - 1
+                k = np.searchsorted(sorted_keys, first)
+                while k < len(sorted_keys) and sorted_keys[k] <= first + 2:
+                    j = order[k]
+                    k += 1
+                    if abs(ref_times[j] - pt) < min_dt:
+                        continue
+                    ex, ey, ez = refs[j, 0] - px, refs[j, 1] - py, refs[j, 2] - pz
+                    if ex * ex + ey * ey + ez * ez <= r2:
+                        if fill:
+                            found[at + c] = j
+                        c += 1
+        counts[q] = c
+        if fill:
+            found[at : at + c] = np.sort(found[at : at + c])
+    return counts
+
+
 def neighbour_pairs(
     xyz: F64,
     times: F64,
@@ -135,21 +221,19 @@ def neighbour_pairs(
     Every reference point within ``radius`` of a query whose time differs from the query's by
     at least ``min_dt`` seconds is a candidate; a query with more than ``max_neighbours``
     candidates keeps a random ``max_neighbours`` of them, weighted by candidates / kept so the
-    weighted kernel sum estimates the sum over all of them. (Random rather than nearest: a
-    fixed set of nearest points would pin each query to its cluster's centre and resist the
-    sliding along surfaces that a calibration needs; a random sample of the whole ball does not.)
+    weighted kernel sum estimates the sum over all of them. The candidates come from
+    `ball_pairs` in (query, reference) order, so the draw depends on the seed alone. (Random
+    rather than nearest: a fixed set of nearest points would pin each query to its cluster's
+    centre and resist the sliding along surfaces that a calibration needs; a random sample of
+    the whole ball does not.)
     """
     empty = np.zeros(0, np.int64)
     if len(query_idx) == 0 or len(ref_idx) == 0:
         return empty, empty, np.zeros(0)
     rng = rng or np.random.default_rng(0)
-    q_tree = cKDTree(xyz[query_idx])
-    r_tree = cKDTree(xyz[ref_idx])
-    found = q_tree.sparse_distance_matrix(r_tree, radius, output_type="ndarray")
-    qi = found["i"].astype(np.int64)
-    rj = found["j"].astype(np.int64)
-    valid = np.abs(times[query_idx][qi] - times[ref_idx][rj]) >= min_dt
-    qi, rj = qi[valid], rj[valid]
+    qi, rj = ball_pairs(
+        xyz[query_idx], times[query_idx], xyz[ref_idx], times[ref_idx], radius, min_dt
+    )
     if len(qi) == 0:
         return empty, empty, np.zeros(0)
     order = np.lexsort((rng.random(len(qi)), qi))
