@@ -15,6 +15,7 @@ from lasermap_cli.config.base import params_from
 from lasermap_cli.config.gating import GatingConfig
 from lasermap_cli.config.refine import RefineConfig
 from lasermap_cli.errors import StageError
+from lasermap_cli.geometry.bounds import column_max, column_min
 from lasermap_cli.geometry.gating import Gating, gate_mask
 from lasermap_cli.geometry.se3 import invert
 from lasermap_cli.geometry.trajectory import Trajectory
@@ -239,6 +240,21 @@ def _padded(nodes: F64, before: F64, after: F64, initial: Trajectory, times: F64
     return Trajectory.from_matrices(np.concatenate(t_all), np.concatenate(T_all))
 
 
+def _top_view(xyz: F64) -> tuple[F64, tuple[float, float, float, float]]:
+    """The top view as an image: the points per cell on a log scale (walls, seen edge-on from
+    above, gather the most; NaN where empty) and its extent for ``imshow``. An image draws in a
+    fraction of the time of a scatter of the 400k figure points (3.5 s of the paper survey's
+    refine), and a doubled wall shows as two lines in it as in the scatter."""
+    lo, hi = column_min(xyz[:, :2]), column_max(xyz[:, :2])
+    size = max(float(np.max(hi - lo)) / 800.0, 1e-3)
+    shape = (np.floor((hi - lo) / size).astype(np.int64) + 1)[::-1]  # rows: y, columns: x
+    ij = np.floor((xyz[:, :2] - lo) / size).astype(np.int64)
+    count = np.bincount(ij[:, 1] * shape[1] + ij[:, 0], minlength=int(np.prod(shape)))
+    density = np.where(count > 0, np.log1p(count), np.nan)
+    x1, y1 = lo + shape[::-1] * size
+    return density.reshape(shape), (float(lo[0]), float(x1), float(lo[1]), float(y1))
+
+
 def _figures(out: Path, nodes: F64, points_base: F64, times: F64, before: F64, after: F64) -> None:
     """Before/after previews: a top view, and a vertical section across the path at mid-survey."""
     import matplotlib
@@ -255,8 +271,9 @@ def _figures(out: Path, nodes: F64, points_base: F64, times: F64, before: F64, a
     ]
     fig, axes = plt.subplots(1, 2, figsize=(14, 7), sharex=True, sharey=True)
     for ax, xyz, title in zip(axes, clouds, ("before", "after"), strict=True):
-        ax.scatter(xyz[:, 0], xyz[:, 1], s=0.05, c=xyz[:, 2], cmap="viridis", linewidths=0)
-        ax.plot(after[:, 0, 3], after[:, 1, 3], "r-", lw=0.6)
+        density, extent = _top_view(xyz)
+        ax.imshow(density, origin="lower", extent=extent, cmap="magma_r", interpolation="none")
+        ax.plot(after[:, 0, 3], after[:, 1, 3], "-", color="tab:blue", lw=0.6)
         ax.set_title(f"refine: top view, {title}")
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)")
