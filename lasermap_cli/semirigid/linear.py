@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit, prange
 from numpy.typing import NDArray
 from scipy.sparse.linalg import splu
 
@@ -84,6 +85,39 @@ _FROM_UPPER[_IU[1], _IU[0]] = np.arange(len(_IU[0]))
 def _symmetric(upper: F64) -> F64:
     """(L, 6, 6) symmetric blocks from their (L, 21) upper-triangle entries."""
     return np.take(upper, _FROM_UPPER.ravel(), axis=1).reshape(-1, 6, 6)
+
+
+@njit(cache=True, parallel=True)
+def _group_blocks(indptr: I64, members: I64, coefficient: F64, J: F64, w: F64) -> F64:
+    """Per group ``Σ coefficient · w · JᵀJ`` over its points (``members[indptr[g]:indptr[g+1]]``),
+    the 21 upper-triangle entries: the products formed per point on the fly, groups in
+    parallel (a sparse product over a stored (P, 21) array read 336 MB per slot pair on the
+    paper survey and was an eighth of its refine)."""
+    out = np.zeros((len(indptr) - 1, 21))
+    for g in prange(len(indptr) - 1):
+        for k in range(indptr[g], indptr[g + 1]):
+            p = members[k]
+            cw = coefficient[p] * w[p]
+            e = 0
+            for i in range(6):
+                ji = cw * J[p, i]
+                for j in range(i, 6):
+                    out[g, e] += ji * J[p, j]
+                    e += 1
+    return out
+
+
+@njit(cache=True, parallel=True)
+def _group_gradients(indptr: I64, members: I64, coefficient: F64, J: F64, wr: F64) -> F64:
+    """Per group ``Σ coefficient · w r0 · J`` over its points: (groups, 6)."""
+    out = np.zeros((len(indptr) - 1, 6))
+    for g in prange(len(indptr) - 1):
+        for k in range(indptr[g], indptr[g + 1]):
+            p = members[k]
+            c = coefficient[p] * wr[p]
+            for i in range(6):
+                out[g, i] += c * J[p, i]
+    return out
 
 
 @dataclass(frozen=True)
@@ -141,21 +175,17 @@ class NormalEquations:
         side a, ``(−(1 − β), −β)`` on side b (one node with ``±1`` for an unblended side). Every
         pair of slots adds ``c_u c_v w JᵀJ`` to its block and every slot ``−c_u w Jᵀr0`` to its
         node's right-hand side. The points of one node pair (``a.lo``, ``b.lo``) share their
-        slots' nodes, so each of these sums is one sparse product over the groups, with the
-        coefficients as the group matrix's entries."""
+        slots' nodes, so each of these sums is one compiled pass over the groups' points
+        (`_group_blocks`, `_group_gradients`)."""
         P = len(r0)
         if P == 0:
             return
         uniq, inv = np.unique(a.lo * self.n + b.lo, return_inverse=True)
-        groups = sp.csr_matrix((np.ones(P), (inv, np.arange(P))), shape=(len(uniq), P))
-        member = groups.indices  # the point of each entry
-
-        def group_sums(coefficient: F64, values: F64) -> F64:
-            """``Σ coefficient · values`` over the points of each group: (groups, k)."""
-            weighted = sp.csr_matrix(
-                (coefficient[member], member, groups.indptr), shape=groups.shape
-            )
-            return np.asarray(weighted @ values)
+        members = np.argsort(inv, kind="stable")  # the points of each group, in point order
+        indptr = np.zeros(len(uniq) + 1, np.int64)
+        np.cumsum(np.bincount(inv, minlength=len(uniq)), out=indptr[1:])
+        J = np.ascontiguousarray(J, np.float64)
+        w = np.ascontiguousarray(w, np.float64)
 
         # slots: (node per group, coefficient per point)
         slots: list[tuple[I64, F64]] = []
@@ -164,11 +194,10 @@ class NormalEquations:
                 slots.append((nodes, np.full(P, sign)))
             else:
                 slots += [(nodes, sign * (1.0 - alpha)), (nodes + 1, sign * alpha)]
-        g = (w * r0)[:, None] * J
+        wr = np.ascontiguousarray(w * r0)
         for node, c in slots:
-            _accumulate(self.rhs, node, -group_sums(c, g))
+            _accumulate(self.rhs, node, -_group_gradients(indptr, members, c, J, wr))
         # blocks: on the diagonal, between consecutive nodes, or far apart (merged per pair)
-        M = w[:, None] * J[:, _IU[0]] * J[:, _IU[1]]
         far_keys: list[I64] = []
         far_blocks: list[F64] = []
         diag = np.zeros((self.n, len(_IU[0])))  # upper-triangle entries, symmetrised at the end
@@ -176,7 +205,7 @@ class NormalEquations:
         for u, (nu, cu) in enumerate(slots):
             for v in range(u, len(slots)):
                 nv, cv = slots[v]
-                upper = group_sums(cu * cv, M)  # (groups, 21)
+                upper = _group_blocks(indptr, members, cu * cv, J, w)  # (groups, 21)
                 if u == v:
                     _accumulate(diag, nu, upper)
                     continue
