@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+from numba import njit, prange
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
@@ -236,20 +237,42 @@ def apply_parameters(T_init: F64, values: dict[str, float]) -> tuple[F64, float]
     return T, float(values.get("time_offset", 0.0))
 
 
+@njit(cache=True, parallel=True)
 def _rotate(R: F64, t: F64, p: F64) -> F64:
-    """(3, n) component-major ``R·p + t`` for (3, n) points (no BLAS: it is slow for k = 3)."""
+    """(3, n) component-major ``R·p + t`` for (3, n) points, compiled, points in parallel
+    (the sums in numpy's order, so the values are numpy's; BLAS is slow for k = 3)."""
     out = np.empty_like(p)
-    for r in range(3):
-        out[r] = R[r, 0] * p[0] + R[r, 1] * p[1] + R[r, 2] * p[2] + t[r]
+    for i in prange(p.shape[1]):
+        for r in range(3):
+            out[r, i] = R[r, 0] * p[0, i] + R[r, 1] * p[1, i] + R[r, 2] * p[2, i] + t[r]
     return out
 
 
+@njit(cache=True, parallel=True)
 def _outer_apply(M: F64, c: F64, q: F64) -> F64:
     """(3, n) ``M_i·q_i + c_i`` with M (9, n) and c, q (3, n) component-major."""
     out = np.empty_like(q)
-    for r in range(3):
-        out[r] = M[3 * r] * q[0] + M[3 * r + 1] * q[1] + M[3 * r + 2] * q[2] + c[r]
+    for i in prange(q.shape[1]):
+        for r in range(3):
+            out[r, i] = (
+                M[3 * r, i] * q[0, i] + M[3 * r + 1, i] * q[1, i] + M[3 * r + 2, i] * q[2, i]
+            ) + c[r, i]
     return out
+
+
+@njit(cache=True, parallel=True)
+def _pair_d2(x: F64, a: IntArray, b: IntArray) -> F64:
+    """Squared distances between the (3, n) points ``x`` of each pair ``(a, b)``: one pass
+    instead of six gathers (numpy's order of the sums, so its values)."""
+    d2 = np.empty(len(a))
+    for k in prange(len(a)):
+        i, j = a[k], b[k]
+        s = 0.0
+        for r in range(3):
+            d = x[r, i] - x[r, j]
+            s += d * d
+        d2[k] = s
+    return d2
 
 
 def _chain_arrays(problem: MountProblem, idx: IntArray, shift: float) -> tuple[F64, F64]:
@@ -322,11 +345,7 @@ class _Objective:
         return _outer_apply(M, c, q)
 
     def entropy(self, values: dict[str, float]) -> float:
-        x = self.points(values)
-        d2 = np.zeros(len(self.a))
-        for r in range(3):
-            d = x[r].take(self.a) - x[r].take(self.b)
-            d2 += d * d
+        d2 = _pair_d2(self.points(values), self.a, self.b)
         return rqe(kernel_sum_sq(d2, self.sigma, self.weights), self.n_terms)
 
     def __call__(self, u: F64) -> float:

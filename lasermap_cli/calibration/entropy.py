@@ -119,8 +119,21 @@ def voxel_time_subset(
     """One random point per (``voxel`` cell, ``block``-second time block): a reference set
     whose density suits a kernel of σ ≈ voxel and that keeps every pass over a surface."""
     order = rng.permutation(len(xyz))
-    _, first = np.unique(_cell_keys(xyz, voxel, times, block)[order], return_index=True)
-    return np.sort(order[first]).astype(np.int64)
+    return _first_per_key(_cell_keys(xyz, voxel, times, block), order)
+
+
+def _first_per_key(keys: IntArray, order: IntArray) -> IntArray:
+    """Sorted indices of the point of each key that comes first in ``order`` (a permutation):
+    ``np.unique(keys[order], return_index=True)`` without its stable sort (half the time)."""
+    if len(keys) == 0:
+        return np.zeros(0, np.int64)
+    rank = np.empty(len(order), np.int64)
+    rank[order] = np.arange(len(order))
+    by_key = np.argsort(keys)
+    sorted_keys = keys[by_key]
+    starts = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
+    best = np.minimum.reduceat(rank[by_key], starts)
+    return np.sort(order[best]).astype(np.int64)
 
 
 def ball_pairs(
@@ -236,7 +249,9 @@ def neighbour_pairs(
     )
     if len(qi) == 0:
         return empty, empty, np.zeros(0)
-    order = np.lexsort((rng.random(len(qi)), qi))
+    # by query, then at random within it: the pairs come sorted by query, so one sort of
+    # query + U[0, 1) does it (np.lexsort of the two keys took 8x as long)
+    order = np.argsort(qi + rng.random(len(qi)), kind="stable")
     qi, rj = qi[order], rj[order]
     counts = np.bincount(qi, minlength=len(query_idx))
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])

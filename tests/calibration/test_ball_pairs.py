@@ -60,3 +60,14 @@ def test_the_draw_depends_on_the_seed_only_not_on_the_input_order() -> None:
         np.bincount(b[0], weights=b[2], minlength=4000),
     )
     assert np.max(np.bincount(a[0])) <= 8
+
+
+def test_one_point_per_cell_is_the_first_of_the_permutation() -> None:
+    from lasermap_cli.calibration.entropy import _first_per_key
+
+    rng = np.random.default_rng(8)
+    keys = rng.integers(0, 500, 20_000) * 7919
+    order = rng.permutation(len(keys))
+    _, first = np.unique(keys[order], return_index=True)
+    np.testing.assert_array_equal(_first_per_key(keys, order), np.sort(order[first]))
+    assert len(_first_per_key(keys[:0], order[:0])) == 0
