@@ -109,8 +109,10 @@ def read_point_chunks(
         return
     import laspy
 
+    from lasermap_cli.io.clouds.las import laz_backend
+
     try:
-        with laspy.open(path) as reader:
+        with laspy.open(path, laz_backend=laz_backend()) as reader:
             has_time = "gps_time" in set(reader.header.point_format.dimension_names)
             for points in reader.chunk_iterator(max(int(chunk_points), 1)):
                 xyz = np.column_stack(

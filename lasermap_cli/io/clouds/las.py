@@ -45,7 +45,7 @@ from lasermap_cli.io.clouds.base import (
 if TYPE_CHECKING:
     import laspy
 
-__all__ = ["LAS_SCALE", "LasFormat", "las_intensity_scale"]
+__all__ = ["LAS_SCALE", "LasFormat", "las_intensity_scale", "laz_backend"]
 
 logger = logging.getLogger(__name__)
 
@@ -273,12 +273,13 @@ def _record(
 def _open(path: Path, header: laspy.LasHeader, compress: bool) -> laspy.LasWriter:
     import laspy
 
-    kwargs: dict[str, Any] = {"laz_backend": _laz_backend()} if compress else {}
+    kwargs: dict[str, Any] = {"laz_backend": laz_backend()} if compress else {}
     return laspy.open(path, mode="w", header=header, do_compress=compress, **kwargs)
 
 
-def _laz_backend() -> laspy.LazBackend:
-    """lazrs with its multi-threaded compressor when available (chunks compress in parallel)."""
+def laz_backend() -> laspy.LazBackend:
+    """lazrs with its multi-threaded codec when available (chunks compress and decompress in
+    parallel: reading the paper survey's cloud 3.2 -> 2.8 s)."""
     import laspy
 
     available = laspy.LazBackend.detect_available()
@@ -303,7 +304,7 @@ def _read(path: Path) -> tuple[Cloud, Extras]:
     """Stream a LAS/LAZ file in chunks into preallocated arrays (no second full copy)."""
     import laspy
 
-    with laspy.open(path) as reader:
+    with laspy.open(path, laz_backend=laz_backend()) as reader:
         header = reader.header
         n = int(header.point_count)
         names = set(header.point_format.dimension_names)
