@@ -143,8 +143,9 @@ def check_cloud(cloud: Cloud) -> None:
     """Raise `ExportError` for an empty cloud or one with non-finite coordinates or times."""
     if len(cloud) == 0:
         raise ExportError("the cloud is empty: nothing to export")
-    bad = ~np.isfinite(cloud.xyz).all(axis=1)
-    if bad.any():
+    finite = np.isfinite(cloud.xyz)
+    if not finite.all():  # the flat test first: all(axis=1) over (N, 3) is ~5x slower
+        bad = ~finite.all(axis=1)
         raise ExportError(
             f"the cloud has {int(bad.sum())} point(s) with NaN or infinite coordinates "
             f"(first at index {int(np.flatnonzero(bad)[0])})"
