@@ -8,6 +8,8 @@ that distance), and the nearest one far enough in time is the partner.
 
 from __future__ import annotations
 
+import threading
+
 import numba
 import numpy as np
 from numba import njit, prange
@@ -126,8 +128,7 @@ def neighbourhoods(points: F64, groups: I64, *, neighbours: int = 10, workers: i
     return index
 
 
-@njit(cache=True, parallel=True)
-def _covariances(points: F64, neighbourhood: I64) -> tuple[F64, F64, F64, F64, F64, F64]:
+def _covariances_py(points: F64, neighbourhood: I64) -> tuple[F64, F64, F64, F64, F64, F64]:
     """The six entries (xx, yy, zz, xy, xz, yz) of each neighbourhood's covariance (sums of
     squared deviations from its mean), about the first neighbour so the sums stay small."""
     n, k = neighbourhood.shape
@@ -157,6 +158,14 @@ def _covariances(points: F64, neighbourhood: I64) -> tuple[F64, F64, F64, F64, F
     return out[0], out[1], out[2], out[3], out[4], out[5]
 
 
+# points in parallel from the main thread; one thread each inside the coarse step's thread
+# pool (numba's workqueue layer, used where OpenMP and TBB are missing, must not be entered
+# from several threads at once). The serial one is not cached: numba's cache is keyed by the
+# Python function, so two cached builds of it would share one entry.
+_covariances = njit(cache=True, parallel=True)(_covariances_py)
+_covariances_serial = njit(_covariances_py)
+
+
 def estimate_normals(points: F64, neighbourhood: I64) -> tuple[F64, F64]:
     """Unit normals and planarity ``(λ₂ − λ₃)/λ₁`` (eigenvalues λ₁ ≥ λ₂ ≥ λ₃ of the
     neighbourhood's covariance; 1 = a flat patch, 0 = a line or a blob — a line of points, such
@@ -164,8 +173,13 @@ def estimate_normals(points: F64, neighbourhood: I64) -> tuple[F64, F64]:
     (n, k) indexes. The covariances compiled, points in parallel (`_covariances`: the array
     version gathered a (3, n, k) copy per call, 1.3 s of each paper-survey iteration), their
     eigen-decomposition in closed form (`symmetric3_eigen`)."""
+    kernel = (
+        _covariances
+        if threading.current_thread() is threading.main_thread()
+        else _covariances_serial
+    )
     values, normals = symmetric3_eigen(
-        *_covariances(np.ascontiguousarray(points, np.float64), np.ascontiguousarray(neighbourhood))
+        *kernel(np.ascontiguousarray(points, np.float64), np.ascontiguousarray(neighbourhood))
     )
     planarity = (values[:, 1] - values[:, 0]) / np.maximum(values[:, 2], 1e-30)
     return normals, planarity
