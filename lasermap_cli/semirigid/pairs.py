@@ -16,6 +16,7 @@ from numba import njit, prange
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from lasermap_cli.geometry.bounds import column_min
 from lasermap_cli.geometry.eigen3 import symmetric3_eigen
 from lasermap_cli.geometry.hashgrid import cell_keys
 
@@ -39,34 +40,93 @@ def time_blocks(times: F64, length: float) -> I64:
     return np.floor((times - times.min()) / max(length, 1e-9)).astype(np.int64)
 
 
+# the cell columns (dx, dy) around a point, its own first and the nearest faces next, so that
+# the nearest partner found so far bounds the rest (a cell farther away cannot hold a nearer one)
+_COLUMNS = np.array([(0, 0), (-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)])
+
+
+@njit(cache=True, inline="always")
+def _scan_cell(
+    target: int,
+    q: int,
+    sorted_keys: I64,
+    order: I64,
+    points: F64,
+    times: F64,
+    i: int,
+    sep: float,
+    b: float,
+    j_best: int,
+) -> tuple[float, int, int]:
+    """Walk the points of cell ``target`` from sorted position ``q``: the nearest far-in-time
+    one, ``(b, j_best)`` updated, and the position after the cell."""
+    px, py, pz, pt = points[i, 0], points[i, 1], points[i, 2], times[i]
+    n = len(sorted_keys)
+    while q < n and sorted_keys[q] == target:
+        j = order[q]
+        q += 1
+        if abs(times[j] - pt) < sep:
+            continue
+        ex, ey, ez = points[j, 0] - px, points[j, 1] - py, points[j, 2] - pz
+        d2 = ex * ex + ey * ey + ez * ez
+        if d2 < b or (d2 == b and j_best >= 0 and j < j_best):
+            b, j_best = d2, j
+    return b, j_best, q
+
+
 @njit(cache=True, parallel=True)
 def _nearest_far(
-    points: F64, times: F64, sorted_keys: I64, order: I64, span: I64, r2: float, sep: float
+    points: F64,
+    times: F64,
+    sorted_keys: I64,
+    order: I64,
+    span: I64,
+    lo: F64,
+    cell: float,
+    r2: float,
+    sep: float,
 ) -> tuple[I64, F64]:
     """For each point (in cell order) the nearest point within ``√r2`` at least ``sep`` apart
-    in time, scanning the 27 cells around it: nine z-columns of three consecutive keys each."""
+    in time, scanning the 27 cells around it (nine z-columns of three consecutive keys), its
+    own cell first; a cell is skipped when the gap from the point to it exceeds the nearest
+    distance so far (exact: nothing nearer, or as near, is skipped; ties go to the lowest
+    index)."""
     n = len(points)
     partner = np.full(n, -1, np.int64)
     best = np.full(n, np.inf)
     ny, nz = span[0], span[1]
+    guard = 1e-9  # m: rounding between a point's key and its offset in the cell
     for s in prange(n):
         i = order[s]
         key = sorted_keys[s]
-        px, py, pz, pt = points[i, 0], points[i, 1], points[i, 2], times[i]
+        ux = (points[i, 0] - lo[0]) / cell
+        uy = (points[i, 1] - lo[1]) / cell
+        uz = (points[i, 2] - lo[2]) / cell
+        fx, fy, fz = ux - np.floor(ux), uy - np.floor(uy), uz - np.floor(uz)
+        down = max(fz * cell - guard, 0.0) ** 2  # squared gap to the cell below, and above
+        up = max((1.0 - fz) * cell - guard, 0.0) ** 2
         b, j_best = r2, -1
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                first = key + (dx * ny + dy) * nz - 1
-                q = np.searchsorted(sorted_keys, first)
-                while q < n and sorted_keys[q] <= first + 2:
-                    j = order[q]
-                    q += 1
-                    if abs(times[j] - pt) < sep:
-                        continue
-                    ex, ey, ez = points[j, 0] - px, points[j, 1] - py, points[j, 2] - pz
-                    d2 = ex * ex + ey * ey + ez * ez
-                    if d2 < b or (d2 == b and j_best >= 0 and j < j_best):
-                        b, j_best = d2, j
+        for c in range(9):
+            dx, dy = _COLUMNS[c, 0], _COLUMNS[c, 1]
+            gx = 0.0 if dx == 0 else (fx if dx < 0 else 1.0 - fx) * cell - guard
+            gy = 0.0 if dy == 0 else (fy if dy < 0 else 1.0 - fy) * cell - guard
+            gap = max(gx, 0.0) ** 2 + max(gy, 0.0) ** 2
+            if gap > b:
+                continue
+            middle = key + (dx * ny + dy) * nz
+            q = np.searchsorted(sorted_keys, middle)
+            b, j_best, q = _scan_cell(
+                middle, q, sorted_keys, order, points, times, i, sep, b, j_best
+            )
+            if gap + up <= b:
+                b, j_best, _ = _scan_cell(
+                    middle + 1, q, sorted_keys, order, points, times, i, sep, b, j_best
+                )
+            if gap + down <= b:
+                q = np.searchsorted(sorted_keys, middle - 1)
+                b, j_best, _ = _scan_cell(
+                    middle - 1, q, sorted_keys, order, points, times, i, sep, b, j_best
+                )
         if j_best >= 0:
             partner[i] = j_best
             best[i] = np.sqrt(b)
@@ -92,7 +152,9 @@ def closest_pairs(
     if n < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
     points = np.ascontiguousarray(points, np.float64)
-    keys, span = cell_keys(points, max(float(max_distance), 1e-9))
+    cell = max(float(max_distance), 1e-9)
+    lo = column_min(points)
+    keys, span = cell_keys(points, cell, lo)
     order = np.argsort(keys, kind="stable")
     previous = numba.get_num_threads()
     if workers > 0:
@@ -104,6 +166,8 @@ def closest_pairs(
             keys[order],
             order,
             span,
+            lo,
+            cell,
             float(max_distance) ** 2,
             float(min_separation),
         )
