@@ -8,9 +8,10 @@ each other — measured on the 2-core machine beside other processes (70 s paper
 slices): 400–540 ms per factorisation in an idle moment and ≈2.4 s per call under load, against
 25 ms with one BLAS thread; the 1-D dot products inside ``cg`` (threaded above 10k elements)
 wait the same way. Here the factor, the solves and the dot products are plain compiled loops
-(the factor as fast as single-threaded LAPACK, the solves within 1 ms of it); the product
-``H p`` stays scipy's block-sparse one (no BLAS; a compiled ``prange`` version measured 3×
-slower).
+(the factor as fast as single-threaded LAPACK, the solves within 1 ms of it), and so is the
+product ``H p`` over the block-sparse rows (`_bsr_matvec`: rows in parallel, each 6 × 6 block
+unrolled into six scalar sums; 16 ms against scipy's 27–31 ms on the paper survey's 1.2 M
+blocks, where an early version that kept a small array per row was slower than scipy).
 
 Storage is LAPACK's upper band form transposed to one row per column (``(n, u + 1)``, entry
 ``A[k, j]`` at ``[j, u + k − j]``), so that every inner loop reads contiguous memory.
@@ -20,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from numba import njit
+from numba import njit, prange
 from numpy.typing import NDArray
 
 __all__ = ["NotPositiveDefinite", "banded_cholesky", "banded_solve", "pcg"]
@@ -97,6 +98,74 @@ def _dot(a: F64, b: F64) -> float:
     return s
 
 
+@njit(cache=True, parallel=True)
+def _bsr_matvec(indptr: NDArray[np.int32], indices: NDArray[np.int32], data: F64, x: F64) -> F64:
+    """``H x`` for ``H`` in block-sparse rows of 6 × 6 blocks (scipy's ``bsr_matrix`` arrays)."""
+    rows = len(indptr) - 1
+    y = np.empty(6 * rows)
+    for r in prange(rows):
+        a0 = a1 = a2 = a3 = a4 = a5 = 0.0
+        for k in range(indptr[r], indptr[r + 1]):
+            c = 6 * indices[k]
+            x0, x1, x2, x3, x4, x5 = x[c], x[c + 1], x[c + 2], x[c + 3], x[c + 4], x[c + 5]
+            d = data[k]
+            a0 += (
+                d[0, 0] * x0
+                + d[0, 1] * x1
+                + d[0, 2] * x2
+                + d[0, 3] * x3
+                + d[0, 4] * x4
+                + d[0, 5] * x5
+            )
+            a1 += (
+                d[1, 0] * x0
+                + d[1, 1] * x1
+                + d[1, 2] * x2
+                + d[1, 3] * x3
+                + d[1, 4] * x4
+                + d[1, 5] * x5
+            )
+            a2 += (
+                d[2, 0] * x0
+                + d[2, 1] * x1
+                + d[2, 2] * x2
+                + d[2, 3] * x3
+                + d[2, 4] * x4
+                + d[2, 5] * x5
+            )
+            a3 += (
+                d[3, 0] * x0
+                + d[3, 1] * x1
+                + d[3, 2] * x2
+                + d[3, 3] * x3
+                + d[3, 4] * x4
+                + d[3, 5] * x5
+            )
+            a4 += (
+                d[4, 0] * x0
+                + d[4, 1] * x1
+                + d[4, 2] * x2
+                + d[4, 3] * x3
+                + d[4, 4] * x4
+                + d[4, 5] * x5
+            )
+            a5 += (
+                d[5, 0] * x0
+                + d[5, 1] * x1
+                + d[5, 2] * x2
+                + d[5, 3] * x3
+                + d[5, 4] * x4
+                + d[5, 5] * x5
+            )
+        y[6 * r] = a0
+        y[6 * r + 1] = a1
+        y[6 * r + 2] = a2
+        y[6 * r + 3] = a3
+        y[6 * r + 4] = a4
+        y[6 * r + 5] = a5
+    return y
+
+
 def pcg(
     H: sp.bsr_matrix,
     b: F64,
@@ -109,6 +178,7 @@ def pcg(
     ``|r| ≤ rtol |b|`` — the iteration of `scipy.sparse.linalg.cg`. Returns ``(x, iterations,
     converged)``."""
     x = np.zeros_like(b)
+    blocks_of_six = isinstance(H, sp.bsr_matrix) and H.blocksize == (6, 6)
     norm_b = np.sqrt(_dot(b, b))
     if norm_b == 0.0:
         return x, 0, True
@@ -121,7 +191,7 @@ def pcg(
         z = _solve(factor, r)
         rho = _dot(r, z)
         p = z if iteration == 0 else z + (rho / rho_prev) * p
-        q = np.asarray(H @ p)
+        q = _bsr_matvec(H.indptr, H.indices, H.data, p) if blocks_of_six else np.asarray(H @ p)
         alpha = rho / _dot(p, q)
         x += alpha * p
         r -= alpha * q

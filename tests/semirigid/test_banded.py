@@ -62,3 +62,13 @@ def test_pcg_solves_a_banded_plus_links_system() -> None:
         0,
         True,
     )
+
+
+def test_the_compiled_block_product_is_scipys() -> None:
+    from lasermap_cli.semirigid.banded import _bsr_matvec
+
+    rng = np.random.default_rng(5)
+    dense = sp.random(120, 120, density=0.08, random_state=6).toarray()
+    H = sp.bsr_matrix(dense + dense.T, blocksize=(6, 6))
+    x = rng.normal(size=120)
+    np.testing.assert_allclose(_bsr_matvec(H.indptr, H.indices, H.data, x), H @ x, rtol=1e-12)
