@@ -64,16 +64,27 @@ class LinkTerms:
 
 
 def _accumulate(target: F64, index: I64, values: F64) -> None:
-    """``target[index] += values`` with repeated indices, as one sparse product (a scatter
-    matrix; np.add.at is slow, a bincount per entry reads the values strided)."""
+    """``target[index] += values`` with repeated indices, in index order (np.add.at is slow; the
+    sparse scatter product this replaced built a (len(target), m) matrix per call, a tenth of
+    the paper survey's refine)."""
     if len(index) == 0:
         return
     if not target.flags.c_contiguous:
         raise ValueError("_accumulate needs a C-contiguous target (it adds through a view)")
     m = len(index)
-    scatter = sp.csr_matrix((np.ones(m), (index, np.arange(m))), shape=(len(target), m))
-    flat = target.reshape(len(target), -1)
-    flat += scatter @ values.reshape(m, -1)
+    _scatter_add(
+        target.reshape(len(target), -1),
+        np.ascontiguousarray(index, np.int64),
+        np.ascontiguousarray(values, np.float64).reshape(m, -1),
+    )
+
+
+@njit(cache=True)
+def _scatter_add(target: F64, index: I64, values: F64) -> None:
+    for k in range(len(index)):
+        row = index[k]
+        for c in range(values.shape[1]):
+            target[row, c] += values[k, c]
 
 
 # for each entry of a 6 × 6 block, its index among the upper-triangle entries
