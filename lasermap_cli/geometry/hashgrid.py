@@ -4,6 +4,9 @@ Each point gets the key of its cube of side ``cell`` (x-major, z fastest) in a g
 cell of margin on each side, so that the 27 cubes around any point have valid keys that never
 wrap; points sorted by key put every cube's points, and each z-column of three cubes, in one
 contiguous run. The refine pair search and the calibration's neighbour search scan those runs.
+
+`dense_unique` is ``np.unique`` for keys that fit a table (voxels of a bounded grid, time
+bins): linear time where ``np.unique`` sorts every point.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from numpy.typing import NDArray
 
 from lasermap_cli.geometry.bounds import column_max, column_min
 
-__all__ = ["cell_keys", "grid_keys"]
+__all__ = ["cell_keys", "dense_unique", "grid_keys"]
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -41,3 +44,15 @@ def grid_keys(points: F64, lo: F64, span: I64, cell: float) -> I64:
         cz = np.int64((points[i, 2] - lo[2]) / cell) + 1
         keys[i] = (cx * span[1] + cy) * span[2] + cz
     return keys
+
+
+def dense_unique(keys: I64, size: int) -> tuple[I64, I64, I64, NDArray[np.int32]]:
+    """``np.unique(keys, return_inverse=True, return_counts=True)`` for keys in ``[0, size)``,
+    through a table of ``size`` entries, and that table (each key's index in the sorted
+    unique keys, −1 for keys absent)."""
+    table = np.full(int(size), -1, np.int32)
+    table[keys] = 0
+    uniq = np.flatnonzero(table == 0)
+    table[uniq] = np.arange(len(uniq), dtype=np.int32)
+    inverse = table[keys].astype(np.int64)
+    return uniq, inverse, np.bincount(inverse, minlength=len(uniq)), table

@@ -7,6 +7,7 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from lasermap_cli.errors import InputError
+from lasermap_cli.geometry.hashgrid import dense_unique
 from lasermap_cli.geometry.trajectory import Trajectory
 
 __all__ = ["sensor_origins"]
@@ -42,9 +43,7 @@ def sensor_origins(
     t0 = float(times.min())
     key = np.floor((times - t0) / step).astype(np.int64)
     if int(key.max()) < 50_000_000:  # the bins in linear time (np.unique sorts every point)
-        used = np.bincount(key) > 0
-        uniq = np.flatnonzero(used)
-        inverse = (np.cumsum(used) - 1)[key]
+        uniq, inverse, _, _ = dense_unique(key, int(key.max()) + 1)
     else:
         uniq, inverse = np.unique(key, return_inverse=True)
     T = trajectory.interpolate_matrices(t0 + (uniq + 0.5) * step, extrapolate=True)

@@ -18,6 +18,7 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from lasermap_cli.geometry.bounds import column_max, column_min
+from lasermap_cli.geometry.hashgrid import dense_unique
 from lasermap_cli.maps.raycast import cells_bound_3d, walk_cells_3d
 
 __all__ = [
@@ -143,14 +144,7 @@ def dynamic_points(
     # sorted keys come from it in linear time), else a search of the sorted keys
     dense = np.zeros(0, np.int32)
     if int(np.prod(dims)) <= 60_000_000:
-        seen = np.zeros(int(np.prod(dims)), bool)
-        seen[keys] = True
-        uniq = np.flatnonzero(seen)
-        del seen
-        dense = np.full(int(np.prod(dims)), -1, np.int32)
-        dense[uniq] = np.arange(len(uniq), dtype=np.int32)
-        inverse = dense[keys].astype(np.int64)
-        hit_count = np.bincount(inverse, minlength=len(uniq))
+        uniq, inverse, hit_count, dense = dense_unique(keys, int(np.prod(dims)))
     else:
         uniq, inverse, hit_count = np.unique(keys, return_inverse=True, return_counts=True)
         inverse = inverse.reshape(-1)

@@ -23,3 +23,14 @@ def test_nan_propagates_and_empty_raises_as_in_numpy() -> None:
     assert np.isnan(column_min(a)[1]) and np.isnan(column_max(a)[1])
     with pytest.raises(ValueError):
         column_min(np.zeros((0, 3)))
+
+
+def test_dense_unique_is_numpys_unique() -> None:
+    from lasermap_cli.geometry.hashgrid import dense_unique
+
+    keys = np.random.default_rng(1).integers(0, 5000, 30_000) * 3
+    uniq, inverse, counts, table = dense_unique(keys, 15_000)
+    want = np.unique(keys, return_inverse=True, return_counts=True)
+    for got, expected in zip((uniq, inverse, counts), want, strict=True):
+        np.testing.assert_array_equal(got, expected)
+    assert table[1] == -1 and np.array_equal(table[uniq], np.arange(len(uniq)))
